@@ -1,0 +1,23 @@
+"""NYU-Depth-v2 with the paper's settings (batch 12, Adam 1e-4 halved every 15 epochs, 60 epochs, 500 points)."""
+
+from jaxdc.config import Config
+from jaxdc.data.config import DataConfig
+from jaxdc.eval.config import EvalConfig
+from jaxdc.losses import LossConfig
+from jaxdc.model.config import ModelConfig
+from jaxdc.train.config import TrainConfig
+
+
+def get_config() -> Config:
+    return Config(
+        name="nyu",
+        # 228x304 is the protocol's centre crop of the half-resolution frames.
+        data=DataConfig(dataset="nyu", root="data/nyudepthv2", height=228, width=304, num_sparse=500,
+                        adjacent_offsets=(-1, 1)),
+        model=ModelConfig(encoder_depth=34, base_width=64, guidance_channels=32, propagation_steps=6,
+                          num_neighbours=8, window_radius=3, mlp_hidden=64),
+        loss=LossConfig(gamma_photometric=0.1, gamma_smoothness=0.1),
+        train=TrainConfig(batch_size=12, learning_rate=1e-4, lr_halving_epochs=15, epochs=60,
+                          checkpoint_every=2000, workdir="runs/nyu"),
+        eval=EvalConfig(protocol="nyu", sparsity=(500,)),
+    )

@@ -1,0 +1,23 @@
+"""VOID (500 VIO points) with the paper's settings (batch 12, Adam 1e-4 halved every 15 epochs, 60 epochs)."""
+
+from jaxdc.config import Config
+from jaxdc.data.config import DataConfig
+from jaxdc.eval.config import EvalConfig
+from jaxdc.losses import LossConfig
+from jaxdc.model.config import ModelConfig
+from jaxdc.train.config import TrainConfig
+
+
+def get_config() -> Config:
+    return Config(
+        name="void",
+        # Adjacent frames t-10 and t+10 within a sequence, as in KBNet.
+        data=DataConfig(dataset="void", root="data/void_release/void_500", height=480, width=640,
+                        num_sparse=500, adjacent_offsets=(-10, 10)),
+        model=ModelConfig(encoder_depth=34, base_width=64, guidance_channels=32, propagation_steps=6,
+                          num_neighbours=8, window_radius=3, mlp_hidden=64, remat=True),
+        loss=LossConfig(gamma_photometric=0.1, gamma_smoothness=0.1),
+        train=TrainConfig(batch_size=12, learning_rate=1e-4, lr_halving_epochs=15, epochs=60,
+                          checkpoint_every=2000, workdir="runs/void"),
+        eval=EvalConfig(protocol="void", sparsity=(500,)),
+    )

@@ -1,0 +1,205 @@
+"""The `jaxdc` command. Each subcommand parses its arguments here and calls one function of a layer.
+
+Imports of the layers are deferred to the subcommand that needs them, so `jaxdc --help` is instant.
+Bad arguments (argparse errors, unknown config keys) exit with code 2; bad input data
+(`InputDataError`) exits with code 1 and a message naming the file and the problem.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+DEFAULT_CONFIG = "configs/synthetic.py"
+
+
+def _add_config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", default=DEFAULT_CONFIG, help="Python config file with get_config() "
+                   f"(default: {DEFAULT_CONFIG})")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                   help="override one config field, e.g. --set train.batch_size=4 (repeatable)")
+
+
+def _load_config(args):
+    from jaxdc.config import load_config
+    return load_config(args.config, args.overrides)
+
+
+def _int_list(text: str) -> tuple[int, ...]:
+    try:
+        values = tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+    if not values or any(v <= 0 for v in values):
+        raise argparse.ArgumentTypeError(f"expected positive integers, got {text!r}")
+    return values
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+# --- subcommands -------------------------------------------------------------------------------------
+
+def _synth_parser(sub) -> None:
+    p = sub.add_parser("synth", help="render the procedural synthetic RGB-D dataset (VOID layout)")
+    p.add_argument("--out", required=True, help="output folder (the dataset root)")
+    p.add_argument("--scenes", type=_positive_int, default=2, help="number of scenes / sequences")
+    p.add_argument("--frames", type=_positive_int, default=30, help="frames per scene")
+    p.add_argument("--height", type=_positive_int, default=240, help="image height in pixels")
+    p.add_argument("--width", type=_positive_int, default=320, help="image width in pixels")
+    p.add_argument("--seed", type=int, default=0, help="random seed (same seed -> byte-identical output)")
+    p.add_argument("--test-scenes", type=int, default=None,
+                   help="scenes held out for the test split (default: about a quarter, at least 1)")
+    p.set_defaults(run=_run_synth)
+
+
+def _run_synth(args) -> int:
+    from jaxdc.data.synth import render_dataset
+    root = render_dataset(args.out, scenes=args.scenes, frames=args.frames, height=args.height,
+                          width=args.width, seed=args.seed, test_scenes=args.test_scenes)
+    print(f"synthetic dataset written to {root}")
+    return 0
+
+
+def _poses_parser(sub) -> None:
+    p = sub.add_parser("poses", help="offline SIFT + PnP/RANSAC relative poses -> pose table")
+    p.add_argument("--data", required=True, help="dataset root (VOID layout, synthetic, or NYU folder)")
+    p.add_argument("--split", choices=("train", "test"), default="train")
+    p.add_argument("--out", default=None, help="pose table file (default: <data>/poses_<split>.npz)")
+    p.add_argument("--workers", type=_positive_int, default=None, help="worker processes")
+    p.add_argument("--source", choices=("sift_pnp", "dataset"), default=None,
+                   help="estimate poses (sift_pnp) or take the dataset's GT/VIO poses (dataset)")
+    p.add_argument("--summary", action="store_true", help="print success rate and QC of an existing table")
+    _add_config_args(p)
+    p.set_defaults(run=_run_poses)
+
+
+def _run_poses(args) -> int:
+    config = _load_config(args)
+    from jaxdc.poses.stage import run_pose_command
+    return run_pose_command(config, data=args.data, split=args.split, out=args.out,
+                            workers=args.workers, source=args.source, summary_only=args.summary)
+
+
+def _train_parser(sub) -> None:
+    p = sub.add_parser("train", help="self-supervised training (jitted step, JSON metrics, checkpoints)")
+    _add_config_args(p)
+    p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in the workdir")
+    p.set_defaults(run=_run_train)
+
+
+def _run_train(args) -> int:
+    config = _load_config(args)
+    from jaxdc.train.loop import train
+    train(config, resume=args.resume)
+    return 0
+
+
+def _eval_parser(sub) -> None:
+    p = sub.add_parser("eval", help="evaluate checkpoints and baselines; write JSON + Markdown tables")
+    p.add_argument("--checkpoint", action="append", default=[], required=True,
+                   help="checkpoint folder (repeat for an ablation table)")
+    p.add_argument("--data", required=True, help="dataset root")
+    p.add_argument("--protocol", choices=("nyu", "void", "synthetic"), default=None,
+                   help="valid-pixel range and units (default: the checkpoint's config)")
+    p.add_argument("--sparsity", type=_int_list, default=None, help="comma-separated test sparsities, e.g. 200,500,800")
+    p.add_argument("--out", default="eval", help="output folder for results.json and tables.md")
+    p.set_defaults(run=_run_eval)
+
+
+def _run_eval(args) -> int:
+    from jaxdc.eval.evaluate import run_eval_command
+    return run_eval_command(checkpoints=args.checkpoint, data=args.data, protocol=args.protocol,
+                            sparsity=args.sparsity, out=args.out)
+
+
+def _ablate_parser(sub) -> None:
+    p = sub.add_parser("ablate", help="train and evaluate the ablation and sparsity variants (Tables 3-6)")
+    _add_config_args(p)
+    p.add_argument("--out", default="runs/ablate", help="output folder")
+    p.set_defaults(run=_run_ablate)
+
+
+def _run_ablate(args) -> int:
+    config = _load_config(args)
+    from jaxdc.eval.ablate import run_ablation
+    run_ablation(config, out=args.out)
+    return 0
+
+
+def _complete_parser(sub) -> None:
+    p = sub.add_parser("complete", help="complete one image: 16-bit depth PNG, colour map, coloured .ply")
+    p.add_argument("--rgb", required=True, help="RGB image (PNG/JPEG)")
+    p.add_argument("--sparse", required=True, help="sparse depth, 16-bit PNG, metres x 256, 0 = none")
+    p.add_argument("--K", dest="intrinsics", required=True, help="3x3 intrinsics text file")
+    p.add_argument("--checkpoint", required=True, help="checkpoint folder")
+    p.add_argument("--out", required=True, help="output folder")
+    p.set_defaults(run=_run_complete)
+
+
+def _run_complete(args) -> int:
+    from jaxdc.eval.complete import complete_command
+    return complete_command(rgb=args.rgb, sparse=args.sparse, intrinsics=args.intrinsics,
+                            checkpoint=args.checkpoint, out=args.out)
+
+
+def _bench_parser(sub) -> None:
+    p = sub.add_parser("bench", help="propagation throughput and JAX vs PyTorch parity")
+    p.add_argument("--parity", action="store_true", help="print the JAX vs PyTorch numerics comparison")
+    p.add_argument("--height", type=_positive_int, default=120)
+    p.add_argument("--width", type=_positive_int, default=160)
+    p.add_argument("--out", default=None, help="also save results (JSON + Markdown) in this folder")
+    p.set_defaults(run=_run_bench)
+
+
+def _run_bench(args) -> int:
+    from jaxdc.bench import bench_command
+    return bench_command(parity=args.parity, height=args.height, width=args.width, out=args.out)
+
+
+def _demo_parser(sub) -> None:
+    p = sub.add_parser("demo", help="end to end on synthetic data: render, poses, train, evaluate, report")
+    p.add_argument("--out", default="demo", help="output folder (the report is <out>/REPORT.md)")
+    p.add_argument("--smoke", action="store_true", help="tiny sizes (seconds; used by the test suite)")
+    p.set_defaults(run=_run_demo)
+
+
+def _run_demo(args) -> int:
+    from jaxdc.eval.demo import run_demo
+    report = run_demo(args.out, smoke=args.smoke)
+    print(f"report: {report}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="jaxdc", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for add in (_synth_parser, _poses_parser, _train_parser, _eval_parser, _ablate_parser,
+                _complete_parser, _bench_parser, _demo_parser):
+        add(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from jaxdc.config import ConfigError
+    from jaxdc.errors import InputDataError
+    try:
+        return args.run(args)
+    except ConfigError as e:
+        parser.exit(2, f"jaxdc {args.command}: error: {e}\n")
+    except InputDataError as e:
+        parser.exit(1, f"jaxdc {args.command}: bad input: {e}\n")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,163 @@
+"""The experiment config: one typed dataclass per layer, composed here, loaded from `configs/*.py`.
+
+A config file is plain Python with a `get_config() -> Config`. Command lines override single fields
+with `--set section.field=value`; the value is parsed as a Python literal and must match the field's
+type. An unknown section or field is an error (a typo must never be silently ignored).
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import importlib.util
+import json
+import os
+import typing
+from typing import Any
+
+from jaxdc.data.config import DataConfig
+from jaxdc.eval.config import EvalConfig
+from jaxdc.losses import LossConfig
+from jaxdc.model.config import ModelConfig
+from jaxdc.poses.config import PoseConfig
+from jaxdc.train.config import TrainConfig
+
+
+class ConfigError(ValueError):
+    """A config file or override that cannot be applied."""
+
+
+@dataclasses.dataclass
+class Config:
+    name: str = "synthetic"  # experiment name; used for default output folders
+    seed: int = 0  # master seed: host numpy Generators and device jax.random keys derive from it
+    data: DataConfig = dataclasses.field(default_factory=DataConfig)  # dataset, sampling, augmentation, pipeline
+    poses: PoseConfig = dataclasses.field(default_factory=PoseConfig)  # offline SIFT + PnP/RANSAC stage
+    model: ModelConfig = dataclasses.field(default_factory=ModelConfig)  # encoder-decoder and propagation
+    loss: LossConfig = dataclasses.field(default_factory=LossConfig)  # weights of the three loss terms
+    train: TrainConfig = dataclasses.field(default_factory=TrainConfig)  # optimiser, schedule, loop, checkpoints
+    eval: EvalConfig = dataclasses.field(default_factory=EvalConfig)  # protocol and test-time sampling
+
+
+CONFIGS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "configs")
+
+
+def resolve_config_path(path: str | os.PathLike) -> str:
+    """A config path as given, else the same name (or `NAME` -> `NAME.py`) in the repository's configs/."""
+    path = os.fspath(path)
+    if os.path.isfile(path):
+        return path
+    name = os.path.basename(path)
+    for candidate in (os.path.join(CONFIGS_DIR, name), os.path.join(CONFIGS_DIR, name + ".py")):
+        if os.path.isfile(candidate):
+            return candidate
+    raise ConfigError(f"{path}: config file not found (nor in {CONFIGS_DIR})")
+
+
+def load_config(path: str | os.PathLike, overrides: list[str] | tuple[str, ...] = ()) -> Config:
+    """Runs `get_config()` from a Python config file, then applies `section.field=value` overrides.
+
+    `path` may also name a file of the repository's configs/ folder: `synthetic` or `nyu.py`.
+    """
+    path = resolve_config_path(path)
+    spec = importlib.util.spec_from_file_location(f"_jaxdc_config_{abs(hash(path))}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    if not hasattr(module, "get_config"):
+        raise ConfigError(f"{path}: config file defines no get_config()")
+    config = module.get_config()
+    if not isinstance(config, Config):
+        raise ConfigError(f"{path}: get_config() returned {type(config).__name__}, not jaxdc.config.Config")
+    return apply_overrides(config, overrides)
+
+
+def apply_overrides(config: Config, overrides: list[str] | tuple[str, ...]) -> Config:
+    """Returns a copy of `config` with each `a.b=value` override applied (values as Python literals)."""
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"override {item!r}: expected section.field=value")
+        key, raw = item.split("=", 1)
+        *sections, field = key.strip().split(".")
+        parents = [config]
+        for section in sections:
+            parents.append(_child(parents[-1], section, key))
+        target = parents[-1]
+        current = _child(target, field, key)
+        value = _parse_value(raw.strip(), _field_type(target, field), current, key)
+        updated = dataclasses.replace(target, **{field: value})
+        # Rebuild the chain of frozen-or-not parents bottom-up so the input config is never mutated.
+        for parent, name in zip(reversed(parents[:-1]), reversed(sections)):
+            updated = dataclasses.replace(parent, **{name: updated})
+        config = updated
+    return config
+
+
+def _child(obj: Any, name: str, key: str) -> Any:
+    if not dataclasses.is_dataclass(obj) or name not in {f.name for f in dataclasses.fields(obj)}:
+        known = ", ".join(f.name for f in dataclasses.fields(obj)) if dataclasses.is_dataclass(obj) else ""
+        raise ConfigError(f"override {key!r}: unknown field {name!r} (known: {known})")
+    return getattr(obj, name)
+
+
+def _field_type(obj: Any, name: str) -> Any:
+    return typing.get_type_hints(type(obj))[name]
+
+
+def _parse_value(raw: str, annotation: Any, current: Any, key: str) -> Any:
+    if dataclasses.is_dataclass(current):
+        raise ConfigError(f"override {key!r}: {key} is a section; set one of its fields")
+    if annotation is str or (isinstance(current, str) and annotation is not typing.Any):
+        # Strings need no quotes on a command line; accept quoted ones too.
+        try:
+            value = ast.literal_eval(raw)
+            return value if isinstance(value, str) else raw
+        except (ValueError, SyntaxError):
+            return raw
+    try:
+        value = ast.literal_eval(raw)
+    except (ValueError, SyntaxError) as e:
+        raise ConfigError(f"override {key!r}: cannot parse {raw!r} as a Python literal") from e
+    if isinstance(current, bool) and not isinstance(value, bool):
+        raise ConfigError(f"override {key!r}: expected True or False, got {raw!r}")
+    if isinstance(current, float) and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if isinstance(current, tuple) and isinstance(value, list):
+        value = tuple(value)
+    if isinstance(current, tuple) and not isinstance(value, tuple):
+        value = (value,)
+    if current is not None and not isinstance(value, type(current)):
+        raise ConfigError(
+            f"override {key!r}: expected {type(current).__name__}, got {type(value).__name__} ({raw!r})")
+    return value
+
+
+def config_to_dict(config: Config) -> dict:
+    """Plain nested dict (JSON-serialisable) of a config; stored next to every checkpoint."""
+    return dataclasses.asdict(config)
+
+
+def config_from_dict(values: dict) -> Config:
+    """Inverse of `config_to_dict`; unknown keys are an error, missing keys take defaults."""
+
+    def build(cls, data, where):
+        hints = typing.get_type_hints(cls)
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - names
+        if unknown:
+            raise ConfigError(f"config {where or 'root'}: unknown fields {sorted(unknown)}")
+        kwargs = {}
+        for name, value in data.items():
+            hint = hints[name]
+            if dataclasses.is_dataclass(hint):
+                kwargs[name] = build(hint, value, f"{where}.{name}".strip("."))
+            elif isinstance(value, list):
+                kwargs[name] = tuple(value)
+            else:
+                kwargs[name] = value
+        return cls(**kwargs)
+
+    return build(Config, values, "")
+
+
+def config_to_json(config: Config) -> str:
+    return json.dumps(config_to_dict(config), indent=2, sort_keys=True)

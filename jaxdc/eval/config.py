@@ -1,0 +1,13 @@
+"""Config of evaluation: protocol and deterministic test-time sparse sampling."""
+
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class EvalConfig:
+    protocol: str = "synthetic"  # "nyu", "void" or "synthetic": valid-pixel range and units
+    split: str = "test"  # dataset split evaluated
+    sparsity: tuple[int, ...] = (500,)  # sparse points per image at test time (one table row each)
+    seed: int = 1234  # per-image test draws are seeded from (seed, image index): reproducible tables

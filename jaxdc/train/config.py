@@ -1,0 +1,18 @@
+"""Config of training: optimiser, schedule, loop, logging and checkpoints."""
+
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    batch_size: int = 4  # global batch size (images per step)
+    learning_rate: float = 1e-4  # Adam initial learning rate
+    lr_halving_epochs: float = 15.0  # the learning rate halves every this many epochs
+    epochs: float = 60.0  # training length in epochs (num_steps wins when > 0)
+    num_steps: int = 0  # training length in steps; 0 = derive from epochs
+    log_every: int = 10  # steps between JSON metric lines
+    checkpoint_every: int = 200  # steps between orbax checkpoints
+    max_checkpoints: int = 2  # checkpoints kept on disk
+    workdir: str = "runs/synthetic"  # metrics.jsonl, checkpoints/ and config.json go here

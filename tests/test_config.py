@@ -1,0 +1,69 @@
+import dataclasses
+
+import pytest
+
+from jaxdc.config import (Config, ConfigError, apply_overrides, config_from_dict, config_to_dict,
+                          load_config)
+
+
+@pytest.mark.parametrize("name", ["synthetic", "nyu", "void"])
+def test_every_shipped_config_loads(name):
+    config = load_config(name)
+    assert isinstance(config, Config)
+    assert config.name == name
+
+
+@pytest.mark.parametrize("name", ["nyu", "void"])
+def test_paper_configs_have_the_papers_settings(name):
+    config = load_config(name)
+    assert config.train.batch_size == 12
+    assert config.train.learning_rate == 1e-4
+    assert config.train.lr_halving_epochs == 15
+    assert config.train.epochs == 60
+    assert config.data.num_sparse == 500
+    assert config.loss.gamma_photometric == 0.1 and config.loss.gamma_smoothness == 0.1
+
+
+def test_overrides_parse_by_field_type_and_do_not_mutate():
+    base = load_config("synthetic")
+    config = apply_overrides(base, ["train.batch_size=2", "train.learning_rate=1", "model.attention=False",
+                                    "data.adjacent_offsets=[-1,1]", "data.root=/tmp/x", "name='abc'"])
+    assert config.train.batch_size == 2
+    assert config.train.learning_rate == 1.0 and isinstance(config.train.learning_rate, float)
+    assert config.model.attention is False
+    assert config.data.adjacent_offsets == (-1, 1)
+    assert config.data.root == "/tmp/x"
+    assert config.name == "abc"
+    assert base.train.batch_size != 2 or base == config  # the input is never mutated
+    assert base.model.attention is True
+
+
+@pytest.mark.parametrize("override, message", [
+    ("train.bach_size=2", "unknown field 'bach_size'"),
+    ("trian.batch_size=2", "unknown field 'trian'"),
+    ("train.batch_size=two", "cannot parse"),
+    ("train.batch_size=2.5", "expected int"),
+    ("model.attention=1", "expected True or False"),
+    ("train=3", "is a section"),
+    ("train.batch_size", "expected section.field=value"),
+])
+def test_bad_overrides_are_errors(override, message):
+    with pytest.raises(ConfigError, match=message):
+        apply_overrides(Config(), [override])
+
+
+def test_missing_config_file_is_an_error(tmp_path):
+    with pytest.raises(ConfigError, match="not found"):
+        load_config(tmp_path / "nope.py")
+    bad = tmp_path / "bad.py"
+    bad.write_text("x = 1\n")
+    with pytest.raises(ConfigError, match="no get_config"):
+        load_config(bad)
+
+
+def test_dict_round_trip():
+    config = load_config("nyu")
+    assert config_from_dict(config_to_dict(config)) == config
+    with pytest.raises(ConfigError, match="unknown fields"):
+        config_from_dict({**config_to_dict(config), "extra": 1})
+    assert dataclasses.is_dataclass(config_from_dict({}))
