@@ -35,14 +35,23 @@ def _int_list(text: str) -> tuple[int, ...]:
     return values
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
+def _int_at_least(minimum: int):
+    """An argparse type: an integer >= minimum (a bad value is an argument error, exit code 2)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {text!r}")
+        return value
+
+    return parse
+
+
+_positive_int = _int_at_least(1)
+_non_negative_int = _int_at_least(0)
 
 
 # --- subcommands -------------------------------------------------------------------------------------
@@ -55,8 +64,9 @@ def _synth_parser(sub) -> None:
     p.add_argument("--height", type=_positive_int, default=240, help="image height in pixels")
     p.add_argument("--width", type=_positive_int, default=320, help="image width in pixels")
     p.add_argument("--seed", type=int, default=0, help="random seed (same seed -> byte-identical output)")
-    p.add_argument("--test-scenes", type=int, default=None,
-                   help="scenes held out for the test split (default: about a quarter, at least 1)")
+    p.add_argument("--test-scenes", type=_non_negative_int, default=None,
+                   help="scenes held out for the test split (default: about a quarter, at least 1 "
+                        "when there are 2 or more scenes)")
     p.set_defaults(run=_run_synth)
 
 
