@@ -13,7 +13,18 @@ class DataConfig:
     width: int = 128  # training crop width in pixels
     num_sparse: int = 500  # sparse points drawn per image where the dataset does not fix them (NYU)
     adjacent_offsets: tuple[int, ...] = (-2, 2)  # adjacent frames j = i + offset, clipped to the sequence
+    sparse_variant: str = ""  # VOID-layout sparse lists <split>_sparse_depth_<variant>.txt ("" = the plain list)
     pose_table: str = ""  # pose table joined to training samples ("" = <root>/poses_train.npz)
+    train_split: str = "train"  # split the training iterator reads
     augment: bool = True  # random crop / flip / scale and colour jitter on training samples
+    scale_range: tuple[float, float] = (1.0, 1.2)  # random resize factor range (raised to cover the crop)
+    flip_prob: float = 0.5  # probability of a horizontal flip (mirrors K and the relative poses too)
+    brightness: float = 0.2  # brightness factor drawn from [1 - b, 1 + b], the same for all frames of a sample
+    contrast: float = 0.2  # contrast factor drawn from [1 - c, 1 + c]
+    saturation: float = 0.2  # saturation factor drawn from [1 - s, 1 + s]
     num_workers: int = 0  # grain worker processes (0 = in-process; right for 2 cores)
-    prefetch: int = 2  # batches prefetched by the grain iterator
+    read_threads: int = 2  # threads of the in-process grain reader (order and results stay deterministic)
+    prefetch: int = 2  # batches prefetched by the grain iterator (per worker when num_workers > 0)
+    eval_batch_size: int = 1  # images per eval batch (the last batch is padded, padded rows have index -1)
+    eval_height: int = 0  # eval centre-crop height (0 = full frame)
+    eval_width: int = 0  # eval centre-crop width (0 = full frame)

@@ -1,0 +1,216 @@
+"""Reader for the VOID release layout (and the synthetic data written in the same layout).
+
+Layout of one density root (e.g. `void_release/void_500`, or a `jaxdc synth` output folder):
+
+    <root>/data/<seq>/{image,sparse_depth,validity_map,ground_truth}/<ts>.png
+    <root>/data/<seq>/absolute_pose/<ts>.txt      camera-to-world (optional)
+    <root>/data/<seq>/K.txt
+    <root>/<split>_{image,sparse_depth,validity_map,ground_truth,intrinsics}.txt   (+ <split>_absolute_pose.txt)
+
+The list files are parallel (line k of each names frame k). Their entries may be relative to the
+root (`data/<seq>/image/<ts>.png`, as `jaxdc synth` writes) or to the root's parent, as in the real
+release (`void_500/data/<seq>/image/<ts>.png` relative to `void_release/`); absolute paths work too.
+Which base applies is decided per list file from its first entry. `image`, `sparse_depth` and
+`intrinsics` lists are required; without a `validity_map` list the validity is `sparse > 0`; without
+a `ground_truth` list `gt` is all zeros; poses come from `<split>_absolute_pose.txt`, else from
+`<seq>/absolute_pose/<ts>.txt` where that folder exists, else `cam_to_world` is None.
+
+Sparse variants (synthetic data, see `jaxdc.data.synth`): `sparse_variant="uniform_200"` reads the
+lists `<split>_sparse_depth_uniform_200.txt` and `<split>_validity_map_uniform_200.txt`; None reads the
+plain `<split>_sparse_depth.txt` / `<split>_validity_map.txt`.
+
+Adjacency: frames of one sequence (same `<seq>` folder) in list order; frame j = i + offset, clipped
+to the sequence. Where clipping would give the frame itself (the first frame with a negative offset,
+the last with a positive one) the opposite offset is used instead, so an adjacent frame always differs
+from the frame and gives parallax. A sequence with fewer than max|offset| + 1 frames is an error.
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+from collections.abc import Sequence
+
+import numpy as np
+
+from jaxdc.data import io
+from jaxdc.errors import InputDataError
+
+
+def adjacent_table(sequence_of: Sequence[str], offsets: Sequence[int], source: str) -> np.ndarray:
+    """Adjacent-frame indices (N, J) int64 for frames grouped by sequence name, in the given order.
+
+    `sequence_of[i]` names frame i's sequence; positions within a sequence follow list order. The rule
+    (clip, and use the opposite offset where clipping returns the frame itself) is the module's.
+    Raises InputDataError naming the sequence if it has fewer than max|offset| + 1 frames.
+    """
+    offsets = tuple(int(o) for o in offsets)
+    if any(o == 0 for o in offsets):
+        raise ValueError(f"adjacent offsets must be nonzero, got {offsets}")
+    members: dict[str, list[int]] = {}
+    for index, name in enumerate(sequence_of):
+        members.setdefault(name, []).append(index)
+    table = np.zeros((len(sequence_of), len(offsets)), np.int64)
+    reach = max((abs(o) for o in offsets), default=0)
+    for name, frames in members.items():
+        count = len(frames)
+        if count <= reach:
+            raise InputDataError(source, f"sequence {name!r} has {count} frames, too short for the adjacency "
+                                         f"offset {reach} (needs at least {reach + 1})")
+        for position, index in enumerate(frames):
+            for k, offset in enumerate(offsets):
+                other = min(max(position + offset, 0), count - 1)
+                if other == position:
+                    other = min(max(position - offset, 0), count - 1)
+                table[index, k] = frames[other]
+    return table
+
+
+class VoidDataset:
+    """One split of a VOID-layout density root. See the module docstring for layout and adjacency.
+
+    `load(i)` returns numpy arrays: rgb (H,W,3) float32 in [0,1], sparse (H,W,1) float32 metres
+    (0 where the validity map is 0), validity (H,W,1) float32 {0,1}, gt (H,W,1) float32 metres
+    (zeros without a ground-truth list), K (3,3) float32, cam_to_world (4,4) float64 or None.
+    """
+
+    def __init__(self, root: str | os.PathLike, split: str, adjacent_offsets: Sequence[int] = (-10, 10),
+                 sparse_variant: str | None = None):
+        self.root = os.path.abspath(os.fspath(root))
+        self.split = split
+        self.adjacent_offsets = tuple(int(o) for o in adjacent_offsets)
+        self.sparse_variant = sparse_variant
+        if not os.path.isdir(self.root):
+            raise InputDataError(self.root, "dataset root not found")
+        suffix = f"_{sparse_variant}" if sparse_variant else ""
+        self._list_files: dict[str, str] = {}  # role -> list file actually read
+        self._images = self._read_list("image", "image", required=True)
+        self._sparse = self._read_list("sparse_depth", f"sparse_depth{suffix}", required=True)
+        self._intrinsics = self._read_list("intrinsics", "intrinsics", required=True)
+        self._validity = self._read_list("validity_map", f"validity_map{suffix}", required=False)
+        self._gt = self._read_list("ground_truth", "ground_truth", required=False)
+        self._poses = self._read_list("absolute_pose", "absolute_pose", required=False)
+        self._check_parallel()
+        image_list = self._list_files["image"]
+        self._sequence_dirs = [_sequence_dir(p) for p in self._images]
+        self._sequences = [os.path.basename(d) for d in self._sequence_dirs]
+        self._keys = [f"{seq}/{_stem(p)}" for seq, p in zip(self._sequences, self._images)]
+        duplicates = [k for k, n in collections.Counter(self._keys).items() if n > 1]
+        if duplicates:
+            raise InputDataError(image_list, f"frame {duplicates[0]!r} is listed more than once")
+        if self._poses is None:
+            has_poses = {d: os.path.isdir(os.path.join(d, "absolute_pose")) for d in set(self._sequence_dirs)}
+            self._poses = [os.path.join(d, "absolute_pose", _stem(p) + ".txt") if has_poses[d] else None
+                           for d, p in zip(self._sequence_dirs, self._images)]
+        self._adjacent = adjacent_table(self._sequences, self.adjacent_offsets, image_list)
+        self._K_cache: dict[str, np.ndarray] = {}
+
+    # -- list files ---------------------------------------------------------------------------------------
+
+    def _read_list(self, role: str, kind: str, required: bool) -> list[str] | None:
+        """Entries of `<root>/<split>_<kind>.txt` as paths, or None if the optional list is absent."""
+        path = os.path.join(self.root, f"{self.split}_{kind}.txt")
+        if not os.path.isfile(path):
+            if required:
+                raise InputDataError(path, "list file not found (expected the VOID layout: "
+                                           "<root>/<split>_{image,sparse_depth,intrinsics,...}.txt)")
+            return None
+        with open(path) as f:
+            entries = [line.strip() for line in f if line.strip()]
+        if not entries:
+            raise InputDataError(path, "list file is empty")
+        # Real VOID lists are relative to the release folder (the root's parent), synthetic ones to the root.
+        bases = (self.root, os.path.dirname(self.root))
+        base = next((b for b in bases if os.path.exists(os.path.join(b, entries[0]))), None)
+        if base is None:
+            raise InputDataError(path, f"first entry {entries[0]!r} exists neither under {bases[0]} "
+                                       f"nor under {bases[1]}")
+        self._list_files[role] = path
+        return [os.path.join(base, e) for e in entries]
+
+    def _check_parallel(self) -> None:
+        """Every list has one entry per image, naming the same timestamp (K.txt excepted)."""
+        count = len(self._images)
+        for role, paths in (("sparse_depth", self._sparse), ("intrinsics", self._intrinsics),
+                            ("validity_map", self._validity), ("ground_truth", self._gt),
+                            ("absolute_pose", self._poses)):
+            if paths is None:
+                continue
+            list_path = self._list_files[role]
+            if len(paths) != count:
+                raise InputDataError(list_path, f"has {len(paths)} entries but {self._list_files['image']} "
+                                                f"has {count}")
+            if role == "intrinsics":
+                continue
+            for k, (image, other) in enumerate(zip(self._images, paths)):
+                if _stem(image) != _stem(other):
+                    raise InputDataError(list_path, f"line {k + 1} ({other}) does not match the image list "
+                                                    f"({image}): the lists must be parallel")
+
+    # -- public API ---------------------------------------------------------------------------------------
+
+    def __len__(self) -> int:
+        return len(self._images)
+
+    def frame_key(self, i: int) -> str:
+        """"<seq>/<ts>": the name of frame i in pose tables."""
+        return self._keys[i]
+
+    def adjacent_index(self, i: int) -> tuple[int, ...]:
+        """Indices of frame i's adjacent frames, one per offset (module docstring: clipping rule)."""
+        return tuple(int(j) for j in self._adjacent[i])
+
+    def image_path(self, i: int) -> str:
+        return self._images[i]
+
+    def intrinsics(self, i: int) -> np.ndarray:
+        """K of frame i: (3,3) float32 (read once per K.txt)."""
+        path = self._intrinsics[i]
+        if path not in self._K_cache:
+            self._K_cache[path] = io.read_intrinsics(path).astype(np.float32)
+        return self._K_cache[path].copy()
+
+    def load_rgb(self, i: int) -> np.ndarray:
+        """Frame i's image only: (H,W,3) float32 in [0,1] (what an adjacent frame needs)."""
+        return io.read_rgb(self._images[i])
+
+    def load(self, i: int, rng: np.random.Generator | None = None) -> dict:
+        """Frame i as numpy arrays (class docstring). `rng` is unused: VOID fixes its sparse points."""
+        del rng
+        rgb = io.read_rgb(self._images[i])
+        shape = rgb.shape[:2]
+        sparse = io.check_depth(io.read_depth(self._sparse[i]), self._sparse[i], shape)
+        if self._validity is not None:
+            validity = io.read_validity(self._validity[i])
+            _check_shape(validity, shape, self._validity[i])
+            sparse = sparse * validity  # a depth value the validity map rejects is not a measurement
+        else:
+            validity = (sparse > 0).astype(np.float32)
+        if self._gt is not None:
+            gt = io.check_depth(io.read_depth(self._gt[i]), self._gt[i], shape)
+        else:
+            gt = np.zeros(shape, np.float32)
+        pose_path = self._poses[i]
+        return {
+            "rgb": rgb,
+            "sparse": sparse[..., None],
+            "validity": validity[..., None],
+            "gt": gt[..., None],
+            "K": self.intrinsics(i),
+            "cam_to_world": None if pose_path is None else io.read_pose(pose_path),
+        }
+
+
+def _sequence_dir(image_path: str) -> str:
+    """<root>/data/<seq> for <root>/data/<seq>/image/<ts>.png (else the image's folder)."""
+    folder = os.path.dirname(image_path)
+    return os.path.dirname(folder) if os.path.basename(folder) == "image" else folder
+
+
+def _stem(path: str) -> str:
+    return os.path.splitext(os.path.basename(path))[0]
+
+
+def _check_shape(array: np.ndarray, shape: tuple[int, int], source: str) -> None:
+    if array.shape[:2] != tuple(shape):
+        raise InputDataError(source, f"has shape {array.shape[:2]}, expected {tuple(shape)} (the image's)")
