@@ -13,7 +13,7 @@ def get_config() -> Config:
         name="synthetic",
         data=DataConfig(dataset="synthetic", root="data/synthetic", height=96, width=128, adjacent_offsets=(-2, 2)),
         model=ModelConfig(encoder_depth=18, base_width=16, guidance_channels=16, propagation_steps=6,
-                          num_neighbours=8, window_radius=3, scaffold=True),
+                          num_neighbours=8, window_radius=4, scaffold=True),
         loss=LossConfig(),
         train=TrainConfig(batch_size=4, learning_rate=1e-3, num_steps=600, log_every=10,
                           checkpoint_every=200, workdir="runs/synthetic"),

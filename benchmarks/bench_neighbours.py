@@ -1,0 +1,177 @@
+"""Window-mode neighbour search: time per call and recall against an exact KD-tree, per window radius.
+
+For every image size and radius r it measures, on rendered synthetic frames (room + boxes, exact depth):
+- compile time of `jit(topk_neighbours_3d)` (lower + compile, once) and the median wall time per call;
+- recall against the exact k-NN of the whole back-projected cloud (scipy cKDTree, float64), on a random
+  subsample of pixels at least `--margin` px from the borders (the same pixels for every r):
+  `neighbour recall` = fraction of found neighbours that belong to a correct k-NN set (ties on the pixel
+  grid make several sets correct), `pixel exact` = fraction of pixels whose k neighbours all do.
+
+Usage (a few minutes on 2 CPU cores with the defaults):
+
+    python benchmarks/bench_neighbours.py [--sizes 228x304 480x640] [--radii 2 3 4 5] [--out benchmarks/results]
+
+Writes `<out>/bench_neighbours.json` and `<out>/bench_neighbours.md` (machine, versions, date, table).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import functools
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import scipy
+from scipy.spatial import cKDTree
+
+from jaxdc.data.synth import render_sequence
+from jaxdc.geometry import backproject, topk_neighbours_3d
+from jaxdc.model.config import ModelConfig
+
+
+def _size(text: str) -> tuple[int, int]:
+    height, width = text.lower().split("x")
+    return int(height), int(width)
+
+
+def _parse(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--sizes", nargs="+", type=_size, default=[(228, 304), (480, 640)], help="HxW")
+    parser.add_argument("--radii", nargs="+", type=int, default=[2, 3, 4, 5])
+    parser.add_argument("--k", type=int, default=ModelConfig().num_neighbours, help="neighbours per pixel")
+    parser.add_argument("--repeats", type=int, default=5, help="timed calls per configuration (median reported)")
+    parser.add_argument("--samples", type=int, default=4000, help="pixels checked against the KD-tree")
+    parser.add_argument("--margin", type=int, default=5, help="border band (px) excluded from the recall")
+    parser.add_argument("--scenes", type=int, default=3, help="rendered scenes per size (seeds seed, seed+1, ...)")
+    parser.add_argument("--seed", type=int, default=0, help="first scene seed and the pixel subsample seed")
+    parser.add_argument("--out", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "results"))
+    return parser.parse_args(argv)
+
+
+def _scene(seed: int, height: int, width: int) -> tuple[jnp.ndarray, np.ndarray]:
+    """Back-projected points (1, H, W, 3) of one rendered frame (every pixel valid) and its float64 copy."""
+    seq = render_sequence(seed=seed, frames=1, height=height, width=width)
+    points = jax.jit(backproject)(jnp.asarray(seq.depth[:1, ..., None]), jnp.asarray(seq.K[None], jnp.float32))
+    return points, np.asarray(points[0], np.float64).reshape(-1, 3)
+
+
+def _reference(cloud: np.ndarray, queries: np.ndarray, k: int) -> tuple[np.ndarray, float]:
+    """Exact k-th neighbour distance (self excluded) of the query pixels, and the full-cloud query time (s)."""
+    start = time.perf_counter()
+    tree = cKDTree(cloud)
+    kth_all = tree.query(cloud, k + 1)[0][:, -1]
+    return kth_all[queries], time.perf_counter() - start
+
+
+def _recall(cloud: np.ndarray, queries: np.ndarray, index: np.ndarray, valid: np.ndarray, kth: np.ndarray):
+    """(neighbour recall, pixel exact) of the found neighbours of the query pixels (see module docstring)."""
+    found = np.linalg.norm(cloud[index[queries]] - cloud[queries, None], axis=-1)
+    correct = (found <= kth[:, None] * (1 + 1e-5) + 1e-7) & valid[queries]
+    return float(correct.mean()), float(correct.all(axis=-1).mean())
+
+
+def _time_calls(fn, args, repeats: int):
+    """(compile seconds, median seconds per call, the compiled function) of jit(fn) at these arguments."""
+    start = time.perf_counter()
+    compiled = jax.jit(fn).lower(*args).compile()
+    compile_s = time.perf_counter() - start
+    jax.block_until_ready(compiled(*args))  # warm-up (allocations)
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        times.append(time.perf_counter() - start)
+    return compile_s, statistics.median(times), compiled
+
+
+def _environment() -> dict:
+    return {
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "machine": f"{platform.node()} {platform.machine()} {platform.processor() or ''}".strip(),
+        "cpu_count": os.cpu_count(),
+        "load_average_1min": os.getloadavg()[0],  # other processes on shared cores inflate the times
+        "device": str(jax.devices()[0]),
+        "python": platform.python_version(),
+        "jax": jax.__version__,
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+    }
+
+
+def _markdown(env: dict, args: argparse.Namespace, rows: list[dict]) -> str:
+    lines = [
+        "# Window-mode neighbour search: radius vs time and recall",
+        "",
+        f"{env['date']} · {env['machine']} · {env['cpu_count']} CPUs (load average {env['load_average_1min']:.1f} "
+        f"at the start) · device {env['device']} · "
+        f"python {env['python']}, jax {env['jax']}, numpy {env['numpy']}, scipy {env['scipy']}",
+        "",
+        f"k = {args.k}, dilation 1, batch 1, rendered synthetic frames (`render_sequence`, seeds {args.seed}.."
+        f"{args.seed + args.scenes - 1}, every pixel valid); recall (mean over scenes) on up to {args.samples} random "
+        f"pixels per scene >= {args.margin} px from the borders vs scipy cKDTree (exact, float64); time: median of "
+        f"{args.repeats} calls on the first scene.",
+        "",
+        "| size | r | candidates | compile s | ms / call | neighbour recall | pixel exact | cKDTree s |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for row in rows:
+        lines.append(
+            f"| {row['height']}x{row['width']} | {row['radius']} | {row['candidates']} | {row['compile_s']:.2f} | "
+            f"{row['ms_per_call']:.1f} | {row['neighbour_recall']:.4f} | {row['pixel_exact']:.4f} | "
+            f"{row['kdtree_s']:.2f} |")
+    lines += ["", "cKDTree s: scipy build + query of all pixels of the last scene (single-threaded), for scale.", ""]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parse(argv)
+    env = _environment()
+    rng = np.random.default_rng(args.seed)
+    rows = []
+    for height, width in args.sizes:
+        v, u = np.mgrid[args.margin:height - args.margin, args.margin:width - args.margin]
+        interior = (v * width + u).ravel()
+        scenes = []  # (points, cloud, queries, exact k-th distances) per rendered scene
+        for scene in range(args.scenes):
+            points, cloud = _scene(args.seed + scene, height, width)
+            queries = rng.choice(interior, min(args.samples, interior.size), replace=False)
+            kth, kdtree_s = _reference(cloud, queries, args.k)
+            scenes.append((points, cloud, queries, kth))
+        valid = jnp.ones(points.shape[:3] + (1,), bool)
+        for radius in args.radii:
+            search = functools.partial(topk_neighbours_3d, k=args.k, radius=radius)
+            compile_s, per_call, compiled = _time_calls(search, (points, valid), args.repeats)
+            scores = []
+            for points, cloud, queries, kth in scenes:
+                nb = compiled(points, valid)
+                scores.append(_recall(cloud, queries, np.asarray(nb.index[0]).reshape(-1, args.k),
+                                      np.asarray(nb.valid[0]).reshape(-1, args.k), kth))
+            recall, exact = np.mean(scores, axis=0)
+            row = {"height": height, "width": width, "radius": radius, "candidates": (2 * radius + 1) ** 2 - 1,
+                   "compile_s": compile_s, "ms_per_call": per_call * 1e3, "neighbour_recall": float(recall),
+                   "pixel_exact": float(exact), "pixels_checked": int(sum(len(sc[2]) for sc in scenes)),
+                   "kdtree_s": kdtree_s}
+            rows.append(row)
+            print(f"{height}x{width} r={radius}: compile {compile_s:.2f} s, {per_call * 1e3:.1f} ms/call, "
+                  f"recall {recall:.4f}, pixel exact {exact:.4f}", flush=True)
+    os.makedirs(args.out, exist_ok=True)
+    settings = {key: value for key, value in vars(args).items() if key != "out"}
+    with open(os.path.join(args.out, "bench_neighbours.json"), "w") as f:
+        json.dump({"environment": env, "settings": settings, "rows": rows}, f, indent=2)
+    markdown = _markdown(env, args, rows)
+    with open(os.path.join(args.out, "bench_neighbours.md"), "w") as f:
+        f.write(markdown)
+    print(markdown)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
