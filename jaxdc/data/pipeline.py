@@ -154,7 +154,8 @@ def load_pose_table(data: DataConfig, reader):
     from jaxdc.poses.table import DatasetId, PoseTable  # here: the data layer needs poses only for training
 
     keys = [reader.frame_key(i) for i in range(len(reader))]
-    table = PoseTable.load(path, expect_dataset=DatasetId.of(reader.root, data.train_split, keys))
+    variant = data.sparse_variant if data.dataset in ("synthetic", "void") else ""
+    table = PoseTable.load(path, expect_dataset=DatasetId.of(reader.root, data.train_split, keys, variant))
     for i in range(len(reader)):
         for j in reader.adjacent_index(i):
             table.lookup(keys[i], keys[j])  # raises MissingPoseError (an InputDataError) naming the pair

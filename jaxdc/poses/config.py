@@ -9,12 +9,20 @@ import dataclasses
 class PoseConfig:
     source: str = "sift_pnp"  # "sift_pnp" (estimated) or "dataset" (GT / VIO poses of the dataset)
     ratio: float = 0.8  # Lowe ratio test of the 2-NN brute-force matching
+    sift_features: int = 0  # cap on SIFT keypoints per image (0 = no cap, OpenCV's default)
     depth_policy: str = "nearest"  # how keypoints get depth from the sparse map ("nearest" or "dilate")
+    dilate_size: int = 4  # "dilate": side of the square max-filter applied to the sparse map (published: 4)
+    nearest_radius_px: float = 4.0  # "nearest": farthest sparse sample (pixels) that may lend a keypoint its depth
+    depth_consistency: float = 0.05  # "nearest": reject when samples within the radius span > this fraction of depth
+    pnp_method: str = "epnp"  # RANSAC minimal solver: "epnp", "ap3p" or "iterative"
+    refine: bool = True  # Levenberg-Marquardt refinement of the RANSAC pose on its inliers
     reprojection_error_px: float = 2.0  # RANSAC inlier threshold in pixels
     ransac_iterations: int = 1000  # RANSAC iterations of solvePnPRansac
     ransac_confidence: float = 0.999  # RANSAC confidence of solvePnPRansac
     min_inliers: int = 12  # a pair with fewer PnP inliers fails
     min_inlier_ratio: float = 0.3  # a pair whose inliers / correspondences is below this fails
+    max_median_reprojection_px: float = 1.0  # a pair whose inliers' median reprojection error exceeds this fails
     max_translation_m: float = 1.0  # a pair moving more than this between adjacent frames fails
+    max_rotation_deg: float = 30.0  # a pair rotating more than this between adjacent frames fails
     seed: int = 0  # OpenCV RNG seed so that RANSAC is reproducible
     workers: int = 2  # worker processes (OpenCV limited to one thread each)
