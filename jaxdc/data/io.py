@@ -98,11 +98,12 @@ def check_depth(depth: np.ndarray, source: str, shape: tuple[int, int] | None = 
         raise InputDataError(source, f"depth must be numeric, got dtype {depth.dtype}")
     if shape is not None and depth.shape[:2] != tuple(shape):
         raise InputDataError(source, f"depth has shape {depth.shape[:2]}, expected {tuple(shape)} (the image's)")
+    depth = depth.astype(np.float32)  # before the checks: a float64 value beyond float32's range becomes inf
     if not np.all(np.isfinite(depth)):
         raise InputDataError(source, "depth contains NaN or infinite values")
     if np.any(depth < 0):
         raise InputDataError(source, "depth contains negative values")
-    return depth.astype(np.float32)
+    return depth
 
 
 def _read_matrix(path: str | os.PathLike, what: str) -> np.ndarray:

@@ -30,17 +30,18 @@ import numpy as np
 
 from jaxdc.data import io
 from jaxdc.data.sparse import sample_uniform
-from jaxdc.data.void import adjacent_table
+from jaxdc.data.void import SequenceFrames, adjacent_table
 from jaxdc.errors import InputDataError
 
 RAW_SHAPE = (480, 640)  # (rows, cols) of the stored frames
 RESIZED_SHAPE = (240, 320)  # after the bilinear half-resolution resize
 CROP_SHAPE = (228, 304)  # centre crop of the protocol
 MIN_DEPTH = 1e-4  # gt > MIN_DEPTH is a valid pixel (protocol)
-# The protocol's K for the 228x304 crop. (It halves the full-resolution principal point without the
-# half-pixel shift of our pixel-centre convention, a 0.25 px difference; kept for comparable numbers.)
 _EXPECTED = {"rgb": ((3,) + RAW_SHAPE, np.uint8), "depth": (RAW_SHAPE, np.float32)}  # key -> (shape, dtype)
-NYU_K = np.array([[259.43, 0.0, 154.79], [0.0, 259.73, 120.87], [0.0, 0.0, 1.0]], np.float32)
+# The protocol's K for the 228x304 crop, in pixels. (It halves the full-resolution principal point without
+# the half-pixel shift of our pixel-centre convention, a 0.25 px difference; kept for comparable numbers.)
+NYU_FX, NYU_FY, NYU_CX, NYU_CY = 259.43, 259.73, 154.79, 120.87
+NYU_K = np.array([[NYU_FX, 0.0, NYU_CX], [0.0, NYU_FY, NYU_CY], [0.0, 0.0, 1.0]], np.float32)
 
 
 def _frame_number(path: str) -> tuple[int, str]:
@@ -58,7 +59,7 @@ def _resize(image: np.ndarray) -> np.ndarray:
     return cv2.resize(image, (RESIZED_SHAPE[1], RESIZED_SHAPE[0]), interpolation=cv2.INTER_LINEAR)
 
 
-class NyuDataset:
+class NyuDataset(SequenceFrames):
     """One split of the NYU HDF5 release, cropped to the protocol's 228x304 frames.
 
     `load(i)` returns rgb (228,304,3) float32 in [0,1], sparse (228,304,1) float32 metres with exactly
@@ -78,30 +79,20 @@ class NyuDataset:
             folder = os.path.join(self.root, "val")  # the release stores its test set as val/official
         if not os.path.isdir(folder):
             raise InputDataError(folder, "NYU split folder not found (expected <root>/<split>/<scene>/*.h5)")
-        scenes = sorted(d for d in os.listdir(folder) if os.path.isdir(os.path.join(folder, d)))
         self._paths: list[str] = []
-        self._scenes: list[str] = []
-        for scene in scenes:
+        scene_of: list[str] = []  # frame -> its scene folder (adjacency stays within a scene)
+        for scene in sorted(d for d in os.listdir(folder) if os.path.isdir(os.path.join(folder, d))):
             files = sorted(glob.glob(os.path.join(folder, scene, "*.h5")), key=_frame_number)
             self._paths += files
-            self._scenes += [scene] * len(files)
+            scene_of += [scene] * len(files)
         if not self._paths:
             raise InputDataError(folder, "no .h5 files found in <split>/<scene>/ folders")
-        self._keys = [f"{scene}/{_frame_number(p)[1]}" for scene, p in zip(self._scenes, self._paths)]
-        self._adjacent = adjacent_table(self._scenes, self.adjacent_offsets, folder)
-
-    def __len__(self) -> int:
-        return len(self._paths)
-
-    def frame_key(self, i: int) -> str:
-        """"<scene>/<NNNNN>": the name of frame i in pose tables."""
-        return self._keys[i]
-
-    def adjacent_index(self, i: int) -> tuple[int, ...]:
-        """Indices of the previous / next files of frame i's scene, one per offset."""
-        return tuple(int(j) for j in self._adjacent[i])
+        self._keys = [f"{scene}/{_frame_number(p)[1]}" for scene, p in zip(scene_of, self._paths)]
+        # adjacent frames: the previous / next files of the scene (files numbered in steps of 5 raw frames)
+        self._adjacent = adjacent_table(scene_of, self.adjacent_offsets, folder)
 
     def image_path(self, i: int) -> str:
+        """Path of frame i's .h5 file (what error messages about frame i name)."""
         return self._paths[i]
 
     def intrinsics(self, i: int) -> np.ndarray:
@@ -116,7 +107,7 @@ class NyuDataset:
         try:
             with h5py.File(path, "r") as f:
                 for key in keys:
-                    if key not in f:
+                    if not isinstance(f.get(key), h5py.Dataset):  # absent, or a group of that name
                         raise InputDataError(path, f"HDF5 file has no {key!r} dataset (keys: {sorted(f.keys())})")
                     arrays[key] = f[key][()]
         except InputDataError:

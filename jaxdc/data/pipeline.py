@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import os
 import re
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from typing import Protocol
 
 import grain
@@ -32,8 +32,7 @@ import numpy as np
 
 from jaxdc.data import augment as augmentation
 from jaxdc.data.config import DataConfig
-from jaxdc.data.nyu import NyuDataset
-from jaxdc.data.void import VoidDataset
+from jaxdc.data.readers import open_reader  # also this module's public name: callers use pipeline.open_reader
 from jaxdc.errors import InputDataError
 
 
@@ -42,20 +41,6 @@ class PoseLookup(Protocol):
 
     def lookup(self, frame_key: str, adjacent_key: str) -> tuple[np.ndarray, bool]:
         """T_ij (4,4) mapping camera-i to camera-j coordinates, and whether the estimate is valid."""
-
-
-def open_reader(data: DataConfig, split: str, root: str | os.PathLike | None = None,
-                adjacent_offsets: Sequence[int] | None = None, sparse_variant: str | None = None,
-                num_sparse: int | None = None, seed: int = 0) -> VoidDataset | NyuDataset:
-    """The reader of `data.dataset` for one split; arguments left as None take the config's values."""
-    root = os.fspath(root if root is not None else data.root)
-    offsets = data.adjacent_offsets if adjacent_offsets is None else tuple(adjacent_offsets)
-    if data.dataset in ("synthetic", "void"):
-        variant = data.sparse_variant if sparse_variant is None else sparse_variant
-        return VoidDataset(root, split, offsets, sparse_variant=variant or None)
-    if data.dataset == "nyu":
-        return NyuDataset(root, split, num_sparse=num_sparse or data.num_sparse, seed=seed, adjacent_offsets=offsets)
-    raise ValueError(f"data.dataset must be 'synthetic', 'void' or 'nyu', got {data.dataset!r}")
 
 
 class TrainSampleLoader:
@@ -71,7 +56,9 @@ class TrainSampleLoader:
         self.poses = poses
         self.data = data
 
-    def _adjacent(self, i: int, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _adjacent(self, i: int, frame: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """rgb_adj (J,H,W,3), pose (J,4,4) T_ij and pose_valid (J,) of frame i (its loaded `frame`)."""
+        shape = frame["rgb"].shape
         neighbours = self.reader.adjacent_index(i)
         rgb_adj = np.zeros((len(neighbours),) + shape, np.float32)
         pose = np.tile(np.eye(4, dtype=np.float32), (len(neighbours), 1, 1))
@@ -81,6 +68,10 @@ class TrainSampleLoader:
             if image.shape != shape:
                 raise InputDataError(self.reader.image_path(j), f"adjacent image has shape {image.shape}, "
                                                                 f"frame {self.reader.image_path(i)} has {shape}")
+            # The photometric warp projects frame i's points into frame j with frame i's K: one camera.
+            if not np.array_equal(self.reader.intrinsics(j), frame["K"]):
+                raise InputDataError(self.reader.image_path(j), "adjacent frame has other intrinsics than frame "
+                                                                f"{self.reader.image_path(i)}")
             rgb_adj[k] = image
             if self.poses is not None:
                 T, ok = self.poses.lookup(self.reader.frame_key(i), self.reader.frame_key(j))
@@ -91,7 +82,7 @@ class TrainSampleLoader:
     def __call__(self, index: int, rng: np.random.Generator) -> dict:
         i = int(index)
         frame = self.reader.load(i, rng)
-        rgb_adj, pose, valid = self._adjacent(i, frame["rgb"].shape)
+        rgb_adj, pose, valid = self._adjacent(i, frame)
         sample = {"rgb": frame["rgb"], "sparse": frame["sparse"], "gt": frame["gt"], "K": frame["K"],
                   "rgb_adj": rgb_adj, "pose": pose}
         height, width = self.data.height, self.data.width
@@ -183,6 +174,9 @@ class EvalBatches:
     """
 
     def __init__(self, reader, data: DataConfig):
+        if bool(data.eval_height) != bool(data.eval_width):
+            raise ValueError(f"data.eval_height={data.eval_height}, data.eval_width={data.eval_width}: set both "
+                             "(a centre crop) or neither (full frames)")
         self.reader = reader
         self.data = data
         self.num_images = len(reader)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from jaxdc.data.io import check_depth
 from jaxdc.errors import InputDataError
 
 
@@ -19,14 +20,7 @@ def _valid_depth(depth: np.ndarray, source: str) -> np.ndarray:
         depth = depth[..., 0]
     if depth.ndim != 2 or depth.size == 0:
         raise InputDataError(source, f"depth must have shape (H,W) or (H,W,1), got {depth.shape}")
-    if not np.issubdtype(depth.dtype, np.number):
-        raise InputDataError(source, f"depth must be numeric, got dtype {depth.dtype}")
-    depth = depth.astype(np.float32)
-    if not np.all(np.isfinite(depth)):
-        raise InputDataError(source, "depth contains NaN or infinite values")
-    if np.any(depth < 0):
-        raise InputDataError(source, "depth contains negative values")
-    return depth
+    return check_depth(depth, source)
 
 
 def _check_count(n: int, source: str) -> int:

@@ -1,9 +1,9 @@
 """Procedural synthetic RGB-D sequences: exact depth, exact poses, SIFT-friendly textures.
 
 A scene is an axis-aligned room (floor, ceiling, four walls) with four to six boxes (most standing
-on the floor, some raised), each turned about the vertical axis by its own angle. Every pixel's ray is intersected analytically
-with the room and the boxes (nearest hit wins), so depth is exact at every pixel centre and every
-pixel is valid. Surfaces carry procedural textures defined in their own 2-D surface coordinates
+on the floor, some raised), each turned about the vertical axis by its own angle. Every pixel's ray
+is intersected analytically with the room and the boxes (nearest hit wins), so depth is exact at
+every pixel centre and every pixel is valid. Surfaces carry procedural textures defined in their own 2-D surface coordinates
 (multi-scale value noise mixed with checkers, stripes or blobs, plus spots of two sizes; a palette
 per surface), shaded by a view-independent Lambertian term, so a surface point has (nearly) the same
 colour in every frame: warping one frame into another with the true depth and pose reproduces it up
@@ -43,11 +43,9 @@ import cv2
 import numpy as np
 
 from jaxdc.data import sparse as sparse_sampling
+from jaxdc.data.io import DEPTH_SCALE
+from jaxdc.data.nyu import CROP_SHAPE, NYU_CX, NYU_CY, NYU_FX, NYU_FY
 from jaxdc.errors import InputDataError
-
-# NYU-Depth-v2 RGB camera at half resolution after the 228x304 centre crop (DESIGN.md).
-NYU_HEIGHT, NYU_WIDTH = 228, 304
-NYU_FX, NYU_FY, NYU_CX, NYU_CY = 259.43, 259.73, 154.79, 120.87
 
 # variant name -> (sampler, number of points); "uniform" = sparse.sample_uniform, "features" = sparse.sample_features.
 SPARSE_VARIANTS: dict[str, tuple[str, int]] = {
@@ -60,7 +58,6 @@ SPARSE_VARIANTS: dict[str, tuple[str, int]] = {
 }
 DEFAULT_VARIANT = "uniform_500"  # stored in the plain sparse_depth/ and validity_map/ folders
 
-DEPTH_SCALE = 256.0  # 16-bit depth PNG value = metres * 256 (VOID)
 VALIDITY_VALUE = 256  # VOID validity maps hold 0 or 256
 
 # Room bounds (metres): x in [-ROOM_X, ROOM_X], y (down) in [-ROOM_Y, ROOM_Y], z in [ROOM_Z0, ROOM_Z1].
@@ -101,8 +98,11 @@ class _Texture:
 
 
 def nyu_intrinsics(height: int, width: int) -> np.ndarray:
-    """NYU's half-resolution K (for 228x304) scaled to (height, width), pixel-centre convention: (3,3) float64."""
-    sx, sy = width / NYU_WIDTH, height / NYU_HEIGHT
+    """NYU's half-resolution K (for the 228x304 crop) scaled to (height, width), pixel-centre convention.
+
+    Returns (3,3) float64 in pixels (float64 from the protocol's decimal numbers, not nyu.NYU_K's float32).
+    """
+    sx, sy = width / CROP_SHAPE[1], height / CROP_SHAPE[0]
     return np.array([[NYU_FX * sx, 0.0, (NYU_CX + 0.5) * sx - 0.5],
                      [0.0, NYU_FY * sy, (NYU_CY + 0.5) * sy - 0.5],
                      [0.0, 0.0, 1.0]])

@@ -66,7 +66,29 @@ def adjacent_table(sequence_of: Sequence[str], offsets: Sequence[int], source: s
     return table
 
 
-class VoidDataset:
+class SequenceFrames:
+    """The reader interface VoidDataset and NyuDataset share: frames named by key, in sequences, with adjacency.
+
+    A subclass sets `_keys` (N frame keys, "<sequence>/<frame>") and `_adjacent` ((N, J) int64 from
+    `adjacent_table`, J = len(adjacent_offsets)).
+    """
+
+    _keys: list[str]
+    _adjacent: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self._keys)
+
+    def frame_key(self, i: int) -> str:
+        """The name of frame i in pose tables: "<seq>/<ts>" (VOID) or "<scene>/<NNNNN>" (NYU)."""
+        return self._keys[i]
+
+    def adjacent_index(self, i: int) -> tuple[int, ...]:
+        """Indices of frame i's adjacent frames, one per offset (clipped to its sequence: `adjacent_table`)."""
+        return tuple(int(j) for j in self._adjacent[i])
+
+
+class VoidDataset(SequenceFrames):
     """One split of a VOID-layout density root. See the module docstring for layout and adjacency.
 
     `load(i)` returns numpy arrays: rgb (H,W,3) float32 in [0,1], sparse (H,W,1) float32 metres
@@ -92,17 +114,17 @@ class VoidDataset:
         self._poses = self._read_list("absolute_pose", "absolute_pose", required=False)
         self._check_parallel()
         image_list = self._list_files["image"]
-        self._sequence_dirs = [_sequence_dir(p) for p in self._images]
-        self._sequences = [os.path.basename(d) for d in self._sequence_dirs]
-        self._keys = [f"{seq}/{_stem(p)}" for seq, p in zip(self._sequences, self._images)]
+        sequence_dirs = [_sequence_dir(p) for p in self._images]
+        sequences = [os.path.basename(d) for d in sequence_dirs]
+        self._keys = [f"{seq}/{_stem(p)}" for seq, p in zip(sequences, self._images)]
         duplicates = [k for k, n in collections.Counter(self._keys).items() if n > 1]
         if duplicates:
             raise InputDataError(image_list, f"frame {duplicates[0]!r} is listed more than once")
         if self._poses is None:
-            has_poses = {d: os.path.isdir(os.path.join(d, "absolute_pose")) for d in set(self._sequence_dirs)}
+            has_poses = {d: os.path.isdir(os.path.join(d, "absolute_pose")) for d in set(sequence_dirs)}
             self._poses = [os.path.join(d, "absolute_pose", _stem(p) + ".txt") if has_poses[d] else None
-                           for d, p in zip(self._sequence_dirs, self._images)]
-        self._adjacent = adjacent_table(self._sequences, self.adjacent_offsets, image_list)
+                           for d, p in zip(sequence_dirs, self._images)]
+        self._adjacent = adjacent_table(sequences, self.adjacent_offsets, image_list)
         self._K_cache: dict[str, np.ndarray] = {}
 
     # -- list files ---------------------------------------------------------------------------------------
@@ -147,20 +169,10 @@ class VoidDataset:
                     raise InputDataError(list_path, f"line {k + 1} ({other}) does not match the image list "
                                                     f"({image}): the lists must be parallel")
 
-    # -- public API ---------------------------------------------------------------------------------------
-
-    def __len__(self) -> int:
-        return len(self._images)
-
-    def frame_key(self, i: int) -> str:
-        """"<seq>/<ts>": the name of frame i in pose tables."""
-        return self._keys[i]
-
-    def adjacent_index(self, i: int) -> tuple[int, ...]:
-        """Indices of frame i's adjacent frames, one per offset (module docstring: clipping rule)."""
-        return tuple(int(j) for j in self._adjacent[i])
+    # -- public API (and SequenceFrames': len, frame_key, adjacent_index) ---------------------------------
 
     def image_path(self, i: int) -> str:
+        """Path of frame i's image file (what error messages about frame i name)."""
         return self._images[i]
 
     def intrinsics(self, i: int) -> np.ndarray:

@@ -50,10 +50,14 @@ def window_offsets(radius: int, dilation: int = 1) -> np.ndarray:
     return offsets[order].astype(np.int32)
 
 
+def _check_k(k: int, candidates: int) -> None:
+    """Refuses k > candidates per query, before any distance is computed (or compiled)."""
+    if k > candidates:
+        raise InputDataError("neighbour search", f"k = {k} exceeds the {candidates} candidates per query")
+
+
 def _select(d2: jnp.ndarray, admissible: jnp.ndarray, k: int) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
     """k smallest admissible squared distances along the last axis: (slot int32, distance, valid bool)."""
-    if k > d2.shape[-1]:
-        raise InputDataError("neighbour search", f"k = {k} exceeds the {d2.shape[-1]} candidates per query")
     negative, slot = lax.top_k(-jnp.where(admissible, d2, jnp.inf), k)
     valid = jnp.isfinite(negative)
     # The clamp keeps the sqrt gradient finite for (degenerate) coincident points.
@@ -113,6 +117,7 @@ def topk_neighbours_3d(
     if valid.shape != points.shape[:3] + (1,):
         raise InputDataError("topk_neighbours_3d valid", f"expected {points.shape[:3] + (1,)}, got {valid.shape}")
     offsets = window_offsets(radius, dilation)
+    _check_k(k, len(offsets))
     d2, admissible = _window_sq_distances(points, valid > 0, offsets, radius * dilation)
     return _window_select(d2, admissible, k, offsets, points.shape[2])
 
@@ -121,6 +126,7 @@ def topk_neighbours_3d(
 def _grid_neighbours(height: int, width: int, k: int, radius: int, dilation: int) -> tuple[np.ndarray, ...]:
     """Host-side, cached result of `topk_neighbours_2d` (it depends on static ints only)."""
     offsets = window_offsets(radius, dilation)
+    _check_k(k, len(offsets))
     v = np.arange(height)[:, None, None] + offsets[:, 0]
     u = np.arange(width)[None, :, None] + offsets[:, 1]
     inside = (v >= 0) & (v < height) & (u >= 0) & (u < width)  # (H, W, M)
@@ -157,6 +163,7 @@ def topk_neighbours_exact(points: jnp.ndarray, valid: jnp.ndarray, k: int) -> Ne
         raise InputDataError("topk_neighbours_exact", f"expected points (N, P, 3), valid (N, P); got "
                              f"{points.shape}, {valid.shape}")
     count = points.shape[1]
+    _check_k(k, count)
     # Coordinate-wise differences (not |a|^2 + |b|^2 - 2ab) so near distances have no cancellation error.
     d2 = sum((points[:, :, None, c] - points[:, None, :, c]) ** 2 for c in range(3))
     is_valid = valid > 0

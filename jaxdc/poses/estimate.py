@@ -12,8 +12,8 @@ the refined pose. `cv2.setRNGSeed(config.seed)` precedes every RANSAC call, so o
 the same pose (RANSAC draws from OpenCV's thread-local RNG).
 
 A pair that cannot be solved returns identity with valid=False and the reason in qc["status"]; this
-module never raises for a failed pair, only for malformed input (wrong shapes, a singular K) and for
-a bad config.
+module never raises for a failed pair, only for malformed input (wrong shapes, a K that is not a pinhole
+matrix: `jaxdc.data.io.check_intrinsics`) and for a bad config.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
+from jaxdc.data.io import check_intrinsics
 from jaxdc.errors import InputDataError
 from jaxdc.poses.config import PoseConfig
 
@@ -177,13 +178,6 @@ def pose_error(T_est: np.ndarray, T_ref: np.ndarray) -> tuple[float, float]:
     return rotation, float(np.linalg.norm(T_est[:3, 3] - T_ref[:3, 3]))
 
 
-def _check_K(K: np.ndarray) -> np.ndarray:
-    K = np.asarray(K, dtype=np.float64)
-    if K.shape != (3, 3) or not np.all(np.isfinite(K)) or K[0, 0] <= 0 or K[1, 1] <= 0:
-        raise InputDataError("K", f"expected a finite (3,3) intrinsics matrix with fx, fy > 0, got {K.tolist()}")
-    return K
-
-
 def failed(status: str, qc: dict | None = None) -> PoseEstimate:
     """Identity, valid=False, and the QC gathered so far (missing fields NaN) with the failure reason."""
     full = {name: float("nan") for name in QC_FIELDS}
@@ -203,7 +197,7 @@ def _reprojection_px(object_points, image_points, rvec, tvec, K) -> tuple[np.nda
 def estimate_from_features(features_i: Features, features_j: Features, sparse_i: np.ndarray, K: np.ndarray,
                            config: PoseConfig) -> PoseEstimate:
     """The pose stage after feature extraction (so a frame's SIFT can be reused across its pairs)."""
-    K = _check_K(K)
+    K = check_intrinsics(K, "K")
     validate_pose_config(config)
     qc = {"num_keypoints_i": float(len(features_i.points)), "num_keypoints_j": float(len(features_j.points))}
     if min(len(features_i.points), len(features_j.points)) < MIN_POINTS:

@@ -30,6 +30,8 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
+from jaxdc.data import readers
+from jaxdc.data.config import DataConfig
 from jaxdc.errors import InputDataError
 from jaxdc.poses import estimate
 from jaxdc.poses.config import PoseConfig
@@ -53,19 +55,13 @@ MIN_FRAMES_PER_WORKER = 16
 
 def open_dataset(kind: str, root: str, split: str, adjacent_offsets: tuple[int, ...], sparse_variant: str,
                  num_sparse: int, seed: int):
-    """The dataset reader of a split: VoidDataset for "synthetic"/"void", NyuDataset for "nyu".
+    """`jaxdc.data.readers.open_reader` for dataset kind `kind` ("synthetic", "void" or "nyu").
 
     sparse_variant: VOID-layout sparse lists to read ("" = the plain ones); num_sparse, seed: NYU's draws.
-
     Plain arguments (no Config) so that a `functools.partial` of it pickles cheaply into spawned workers.
     """
-    if kind == "nyu":
-        from jaxdc.data.nyu import NyuDataset
-        return NyuDataset(root, split, num_sparse=num_sparse, seed=seed, adjacent_offsets=adjacent_offsets)
-    if kind in ("synthetic", "void"):
-        from jaxdc.data.void import VoidDataset
-        return VoidDataset(root, split, adjacent_offsets=adjacent_offsets, sparse_variant=sparse_variant or None)
-    raise ValueError(f"data.dataset={kind!r}: expected 'synthetic', 'void' or 'nyu'")
+    return readers.open_reader(DataConfig(dataset=kind), split, root, adjacent_offsets, sparse_variant, num_sparse,
+                               seed)
 
 
 def enumerate_pairs(reader) -> list[tuple[int, int]]:
@@ -270,8 +266,8 @@ def run_pose_command(config: Config, data: str, split: str, out: str | None, wor
     except ValueError as e:
         raise ConfigError(str(e)) from None
     kind = config.data.dataset
-    if kind not in ("synthetic", "void", "nyu"):
-        raise ConfigError(f"data.dataset={kind!r}: expected 'synthetic', 'void' or 'nyu'")
+    if kind not in readers.DATASET_KINDS:
+        raise ConfigError(f"data.dataset={kind!r}: expected one of {readers.DATASET_KINDS}")
     offsets = tuple(config.data.adjacent_offsets)
     sparse = {"num_sparse": config.data.num_sparse, "seed": config.seed} if kind == "nyu" else None
     settings = pose_settings(source, kind, offsets, config.poses, sparse)

@@ -12,36 +12,6 @@ from jaxdc.data.nyu import NYU_K, NyuDataset
 from jaxdc.errors import InputDataError
 
 
-def write_h5(path, rgb=None, depth=None, seed=0):
-    """One release-format file; random content (depth with holes and one all-hole block) unless given."""
-    rng = np.random.default_rng(seed)
-    if rgb is None:
-        rgb = rng.integers(0, 256, (3, 480, 640), dtype=np.uint8)
-    if depth is None:
-        depth = rng.uniform(0.5, 9.0, (480, 640)).astype(np.float32)
-        depth[rng.random((480, 640)) < 0.3] = 0.0
-        depth[100:120, 200:240] = 0.0
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    with h5py.File(path, "w") as f:
-        if rgb is not False:
-            f["rgb"] = rgb
-        if depth is not False:
-            f["depth"] = depth
-    return rgb, depth
-
-
-SCENES = (("bedroom_0001", ("00001", "00006", "00011")), ("office_0002", ("5", "10")))
-
-
-def write_nyu(base, split="train", scenes=SCENES):
-    """Files <base>/<split>/<scene>/<name>.h5; returns {frame key: (rgb, depth)}."""
-    stored = {}
-    for s, (scene, names) in enumerate(scenes):
-        for k, name in enumerate(names):
-            stored[f"{scene}/{name}"] = write_h5(os.path.join(base, split, scene, name + ".h5"), seed=10 * s + k)
-    return stored
-
-
 def expected_frame(rgb, depth):
     """The protocol computed independently: 2x2 block means (= bilinear at exactly 1/2), centre crop 228x304."""
     image = rgb.transpose(1, 2, 0).astype(np.float64) / 255.0
@@ -53,7 +23,7 @@ def expected_frame(rgb, depth):
     return image, gt
 
 
-def test_values_follow_the_protocol(tmp_path):
+def test_values_follow_the_protocol(tmp_path, write_nyu):
     stored = write_nyu(tmp_path)
     dataset = NyuDataset(tmp_path, "train", num_sparse=500, seed=0)
     assert len(dataset) == 5
@@ -73,7 +43,7 @@ def test_values_follow_the_protocol(tmp_path):
         assert sample["cam_to_world"] is None
 
 
-def test_sparse_points_exact_count_on_valid_gt_and_seeded_per_image(tmp_path):
+def test_sparse_points_exact_count_on_valid_gt_and_seeded_per_image(tmp_path, write_nyu):
     write_nyu(tmp_path)
     dataset = NyuDataset(tmp_path, "train", num_sparse=500, seed=7)
     first = dataset.load(1)
@@ -91,19 +61,19 @@ def test_sparse_points_exact_count_on_valid_gt_and_seeded_per_image(tmp_path):
     assert drawn.sum() == 500 and not np.array_equal(drawn, mask)
 
 
-def test_adjacent_frames_are_previous_and_next_in_the_scene(tmp_path):
+def test_adjacent_frames_are_previous_and_next_in_the_scene(tmp_path, write_nyu):
     write_nyu(tmp_path)
     dataset = NyuDataset(tmp_path, "train", adjacent_offsets=(-1, 1))
     assert [dataset.adjacent_index(i) for i in range(5)] == [(1, 1), (0, 2), (1, 1), (4, 4), (3, 3)]
 
 
-def test_test_split_reads_the_release_val_folder(tmp_path):
+def test_test_split_reads_the_release_val_folder(tmp_path, write_nyu):
     write_nyu(tmp_path, split="val", scenes=(("official", ("00001", "00002")),))
     dataset = NyuDataset(tmp_path, "test", adjacent_offsets=())
     assert len(dataset) == 2 and dataset.frame_key(1) == "official/00002"
 
 
-def _bad_file(tmp_path, kind):
+def _bad_file(tmp_path, kind, write_h5):
     path = os.path.join(tmp_path, "train", "scene", "00001.h5")
     if kind == "garbage":
         os.makedirs(os.path.dirname(path))
@@ -117,6 +87,10 @@ def _bad_file(tmp_path, kind):
             f.write(data[: len(data) // 2])
     elif kind == "no_depth":
         write_h5(path, depth=False)
+    elif kind == "rgb_group":  # a group where the dataset should be
+        write_h5(path, rgb=False)
+        with h5py.File(path, "a") as f:
+            f.create_group("rgb")
     elif kind == "rgb_hwc":
         write_h5(path, rgb=np.zeros((480, 640, 3), np.uint8))
     elif kind == "rgb_float":
@@ -132,13 +106,14 @@ def _bad_file(tmp_path, kind):
     ("garbage", "cannot read the HDF5 file"),
     ("truncated", "cannot read the HDF5 file"),
     ("no_depth", "no 'depth' dataset"),
+    ("rgb_group", "no 'rgb' dataset"),
     ("rgb_hwc", "'rgb' has shape \\(480, 640, 3\\), expected \\(3, 480, 640\\)"),
     ("rgb_float", "'rgb' has dtype float32, expected uint8"),
     ("nan", "NaN"),
     ("negative", "negative"),
 ])
-def test_bad_files_are_refused(tmp_path, kind, problem):
-    path = _bad_file(tmp_path, kind)
+def test_bad_files_are_refused(tmp_path, kind, problem, write_h5):
+    path = _bad_file(tmp_path, kind, write_h5)
     dataset = NyuDataset(tmp_path, "train", adjacent_offsets=())
     with pytest.raises(InputDataError, match=problem) as info:
         dataset.load(0)

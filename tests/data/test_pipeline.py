@@ -6,8 +6,6 @@ import dataclasses
 
 import numpy as np
 import pytest
-from test_nyu import write_nyu  # the NYU / VOID test writers (pytest puts this folder on sys.path)
-from test_void import write_void_release
 
 from jaxdc.config import Config
 from jaxdc.data import pipeline
@@ -32,7 +30,7 @@ class FakePoses:
 
 
 @pytest.fixture(scope="module")
-def void_root(tmp_path_factory):
+def void_root(tmp_path_factory, write_void_release):
     root, _ = write_void_release(tmp_path_factory.mktemp("void"))  # 9 frames of 6x8 in two sequences
     return root
 
@@ -154,7 +152,20 @@ def test_real_pose_table_is_joined_and_checked(void_root):
     np.testing.assert_allclose(batch["pose"][0, 1], T if valid else np.eye(4), atol=1e-6)
 
 
-def test_void_eval_batches_pick_the_density_and_pad(tmp_path):
+def test_adjacent_frame_with_other_intrinsics_is_refused(tmp_path, write_void_release):
+    root, _ = write_void_release(tmp_path)
+    np.savetxt(f"{root}/data/seqA/K2.txt", [[30.0, 0, 3.4], [0, 30.0, 2.5], [0, 0, 1]])
+    with open(f"{root}/train_intrinsics.txt") as f:
+        lines = f.read().split()
+    lines[1] = lines[1].replace("K.txt", "K2.txt")  # frame 1, the adjacent frame of frame 0
+    with open(f"{root}/train_intrinsics.txt", "w") as f:
+        f.write("\n".join(lines) + "\n")
+    loader = pipeline.TrainSampleLoader(VoidDataset(root, "train", (-1, 1)), None, make_config(root).data)
+    with pytest.raises(InputDataError, match="adjacent frame has other intrinsics"):
+        loader(0, np.random.default_rng(0))
+
+
+def test_void_eval_batches_pick_the_density_and_pad(tmp_path, write_void_release):
     root_500, _ = write_void_release(tmp_path, density=500, seed=0)
     root_150, frames_150 = write_void_release(tmp_path, density=150, seed=1)
     config = make_config(root_500, eval_batch_size=4)
@@ -168,6 +179,9 @@ def test_void_eval_batches_pick_the_density_and_pad(tmp_path):
     cropped = next(iter(pipeline.make_eval_batches(dataclasses.replace(
         config, data=dataclasses.replace(config.data, eval_height=4, eval_width=4)), None, "train", None)))
     assert cropped["rgb"].shape == (4, 4, 4, 3)
+    half_set = dataclasses.replace(config, data=dataclasses.replace(config.data, eval_height=4))
+    with pytest.raises(ValueError, match="set both"):
+        pipeline.make_eval_batches(half_set, None, "train", None)
     with pytest.raises(InputDataError, match="void_1500"):
         pipeline.make_eval_batches(config, None, "train", 1500)
 
@@ -182,7 +196,7 @@ def test_synthetic_eval_batches_use_the_variant(tmp_path):
         assert np.count_nonzero(batch["sparse"][0]) == count
 
 
-def test_nyu_eval_draws_are_fixed_per_image(tmp_path):
+def test_nyu_eval_draws_are_fixed_per_image(tmp_path, write_nyu):
     write_nyu(tmp_path, split="val", scenes=(("official", ("00001", "00002")),))
     config = make_config(str(tmp_path), dataset="nyu", eval_batch_size=2)
     config = dataclasses.replace(config, eval=dataclasses.replace(config.eval, seed=5))
@@ -192,30 +206,21 @@ def test_nyu_eval_draws_are_fixed_per_image(tmp_path):
     assert np.count_nonzero(first[0]["sparse"][0]) == np.count_nonzero(first[0]["sparse"][1]) == 200
     assert_batches_equal(first, again)
     assert not np.array_equal(first[0]["sparse"][0] > 0, first[0]["sparse"][1] > 0)
+    other_seed = dataclasses.replace(config, eval=dataclasses.replace(config.eval, seed=6))
+    other = next(iter(pipeline.make_eval_batches(other_seed, None, "test", 200)))  # the draws follow eval.seed
+    assert not np.array_equal(other["sparse"][0] > 0, first[0]["sparse"][0] > 0)
 
 
-def warp_error(batch, pose):
+def warp_error(batch, pose, warp_numpy):
     """Mean |rgb_i - rgb_adj_0 warped into view i| over co-visible pixels (gt depth, numpy bilinear)."""
-    _, height, width, _ = batch["rgb"].shape
-    v, u = np.mgrid[0:height, 0:width].reshape(2, -1).astype(np.float64)
     errors = []
     for n in range(len(batch["rgb"])):
-        K, z = batch["K"][n].astype(np.float64), batch["gt"][n].reshape(-1).astype(np.float64)
-        X = np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], axis=1)
-        T = pose[n, 0].astype(np.float64)
-        Xj = X @ T[:3, :3].T + T[:3, 3]
-        uj, vj = K[0, 0] * Xj[:, 0] / Xj[:, 2] + K[0, 2], K[1, 1] * Xj[:, 1] / Xj[:, 2] + K[1, 2]
-        inside = (Xj[:, 2] > 0.1) & (uj >= 0) & (uj < width - 1) & (vj >= 0) & (vj < height - 1)
-        u0, v0 = np.floor(uj[inside]).astype(int), np.floor(vj[inside]).astype(int)
-        du, dv = (uj[inside] - u0)[:, None], (vj[inside] - v0)[:, None]
-        image = batch["rgb_adj"][n, 0].astype(np.float64)
-        warped = ((1 - du) * (1 - dv) * image[v0, u0] + du * (1 - dv) * image[v0, u0 + 1]
-                  + (1 - du) * dv * image[v0 + 1, u0] + du * dv * image[v0 + 1, u0 + 1])
-        errors.append(np.abs(warped - batch["rgb"][n].reshape(-1, 3)[inside]).mean())
+        warped, _, inside = warp_numpy(batch["rgb_adj"][n, 0], batch["gt"][n, ..., 0], batch["K"][n], pose[n, 0])
+        errors.append(np.abs(warped - batch["rgb"][n])[inside].mean())
     return float(np.mean(errors))
 
 
-def test_augmented_synthetic_batches_are_photometrically_consistent(tmp_path):
+def test_augmented_synthetic_batches_are_photometrically_consistent(tmp_path, warp_numpy):
     """End to end: rendered frames, GT poses, scale + crop + flip + jitter; the warp with the batch's pose
     and K matches the frame, the identity or the un-mirrored pose does not."""
     from jaxdc.data import synth
@@ -224,9 +229,10 @@ def test_augmented_synthetic_batches_are_photometrically_consistent(tmp_path):
     reader = VoidDataset(root, "train", (-3, 3))
     data = DataConfig(dataset="synthetic", root=root, height=64, width=96, adjacent_offsets=(-3, 3),
                       scale_range=(1.0, 1.5), flip_prob=1.0, read_threads=0, prefetch=0)
-    batch = next(pipeline.iterate(pipeline.build_train_dataset(reader, FakePoses(reader, invalid=None), data, 3, seed=0), data))
+    dataset = pipeline.build_train_dataset(reader, FakePoses(reader, invalid=None), data, 3, seed=0)
+    batch = next(pipeline.iterate(dataset, data))
     assert np.all(batch["pose_valid"][:, 0] == 1)
-    correct = warp_error(batch, batch["pose"])
-    identity = warp_error(batch, np.broadcast_to(np.eye(4, dtype=np.float32), batch["pose"].shape))
-    unmirrored = warp_error(batch, F @ batch["pose"] @ F)
+    correct = warp_error(batch, batch["pose"], warp_numpy)
+    identity = warp_error(batch, np.broadcast_to(np.eye(4, dtype=np.float32), batch["pose"].shape), warp_numpy)
+    unmirrored = warp_error(batch, F @ batch["pose"] @ F, warp_numpy)
     assert correct < 0.7 * identity and correct < 0.7 * unmirrored, (correct, identity, unmirrored)

@@ -12,32 +12,6 @@ from jaxdc.data import synth
 from jaxdc.errors import InputDataError
 
 
-def _warp_numpy(rgb_j, depth_j, depth_i, K, T_ij):
-    """Inverse-warp rgb_j into view i with depth_i and T_ij (bilinear, pixel centres at integers).
-
-    Returns the warped image (H,W,3), the projected depth z_j (H,W), frame j's depth sampled at the
-    projection (H,W) and the in-bounds mask (H,W).
-    """
-    height, width = depth_i.shape
-    v, u = np.mgrid[0:height, 0:width].astype(np.float64)
-    z = depth_i.astype(np.float64)
-    points = np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], axis=-1)
-    points_j = points @ T_ij[:3, :3].T + T_ij[:3, 3]
-    z_j = points_j[..., 2]
-    u_j = K[0, 0] * points_j[..., 0] / z_j + K[0, 2]
-    v_j = K[1, 1] * points_j[..., 1] / z_j + K[1, 2]
-    inside = (z_j > 1e-3) & (u_j >= 0) & (v_j >= 0) & (u_j <= width - 1) & (v_j <= height - 1)
-    u0 = np.clip(np.floor(u_j), 0, width - 2).astype(int)
-    v0 = np.clip(np.floor(v_j), 0, height - 2).astype(int)
-    a, b = (u_j - u0)[..., None], (v_j - v0)[..., None]
-
-    def sample(image):
-        return (image[v0, u0] * (1 - a) * (1 - b) + image[v0, u0 + 1] * a * (1 - b)
-                + image[v0 + 1, u0] * (1 - a) * b + image[v0 + 1, u0 + 1] * a * b)
-
-    return sample(rgb_j), z_j, sample(depth_j[..., None].astype(np.float64))[..., 0], inside
-
-
 def _perturbed(T, yaw_deg, shift):
     c, s = np.cos(np.deg2rad(yaw_deg)), np.sin(np.deg2rad(yaw_deg))
     out = np.array([[c, 0, s, 0], [0, 1, 0, 0], [-s, 0, c, 0], [0, 0, 0, 1.0]]) @ T
@@ -74,13 +48,15 @@ def test_nyu_intrinsics_scale_with_pixel_centre_convention():
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_gt_depth_and_pose_warp_consistently(seed):
+def test_gt_depth_and_pose_warp_consistently(seed, warp_numpy):
     seq = synth.render_sequence(seed, 3, 48, 64)
     i, j = 0, 2
     T_ij = np.linalg.inv(seq.cam_to_world[j]) @ seq.cam_to_world[i]
 
     def errors(T):
-        warped, z_j, depth_j, inside = _warp_numpy(seq.rgb[j], seq.depth[j], seq.depth[i], seq.K, T)
+        # frame j's depth as a fourth channel: sampled where frame i's points land, for the occlusion test
+        sampled, z_j, inside = warp_numpy(np.dstack([seq.rgb[j], seq.depth[j]]), seq.depth[i], seq.K, T)
+        warped, depth_j = sampled[..., :3], sampled[..., 3]
         covisible = inside & (np.abs(depth_j - z_j) < 0.02 * z_j)  # not occluded in frame j
         photometric = np.abs(warped - seq.rgb[i]).mean(axis=-1)[covisible].mean()
         depth_error = np.median(np.abs(depth_j - z_j)[inside] / z_j[inside])

@@ -12,56 +12,8 @@ from jaxdc.data.void import VoidDataset, adjacent_table
 from jaxdc.errors import InputDataError
 
 
-def write_void_release(base, sequences=(("seqA", 5), ("seqB", 4)), density=500, shape=(6, 8),
-                       entries_relative_to="release", poses="list", seed=0):
-    """Writes `<base>/void_release/void_<density>` like the real release; returns (root, frames).
-
-    entries_relative_to: "release" (real VOID: `void_500/data/...`) or "root" (`data/...`, like synth).
-    poses: "list" (<split>_absolute_pose.txt), "folder" (absolute_pose/ only) or None.
-    frames: per list line, the stored arrays (rgb8, sparse16, validity16, gt16, K, pose).
-    """
-    rng = np.random.default_rng(seed)
-    root = os.path.join(os.fspath(base), "void_release", f"void_{density}")
-    prefix = f"void_{density}/" if entries_relative_to == "release" else ""
-    lists = {kind: [] for kind in ("image", "sparse_depth", "validity_map", "ground_truth", "intrinsics",
-                                   "absolute_pose")}
-    frames = []
-    for s, (seq, count) in enumerate(sequences):
-        seq_dir = os.path.join(root, "data", seq)
-        folders = ["image", "sparse_depth", "validity_map", "ground_truth"] + (["absolute_pose"] if poses else [])
-        for folder in folders:
-            os.makedirs(os.path.join(seq_dir, folder), exist_ok=True)
-        K = np.array([[30.0 + s, 0, 3.5], [0, 31.0 + s, 2.5], [0, 0, 1]])
-        np.savetxt(os.path.join(seq_dir, "K.txt"), K)
-        for k in range(count):
-            ts = f"{1552097915 + k}.{7022 + s:04d}"  # VOID timestamps have a fractional part
-            rgb8 = rng.integers(0, 256, shape + (3,), dtype=np.uint8)
-            gt16 = rng.integers(0, 2000, shape, dtype=np.uint16)
-            validity16 = np.where(rng.random(shape) < 0.3, 256, 0).astype(np.uint16)
-            sparse16 = np.where(validity16 > 0, gt16, 0).astype(np.uint16)
-            pose = np.eye(4)
-            pose[:3, 3] = (0.01 * k, -0.02 * k, 0.03 * s)
-            cv2.imwrite(os.path.join(seq_dir, "image", ts + ".png"), rgb8[..., ::-1])
-            for folder, image in (("sparse_depth", sparse16), ("validity_map", validity16), ("ground_truth", gt16)):
-                cv2.imwrite(os.path.join(seq_dir, folder, ts + ".png"), image)
-            if poses:
-                np.savetxt(os.path.join(seq_dir, "absolute_pose", ts + ".txt"), pose)
-            for kind in ("image", "sparse_depth", "validity_map", "ground_truth"):
-                lists[kind].append(f"{prefix}data/{seq}/{kind}/{ts}.png")
-            lists["intrinsics"].append(f"{prefix}data/{seq}/K.txt")
-            lists["absolute_pose"].append(f"{prefix}data/{seq}/absolute_pose/{ts}.txt")
-            frames.append(dict(key=f"{seq}/{ts}", rgb8=rgb8, sparse16=sparse16, validity16=validity16, gt16=gt16,
-                               K=K, pose=pose if poses else None))
-    for kind, lines in lists.items():
-        if kind == "absolute_pose" and poses != "list":
-            continue
-        with open(os.path.join(root, f"train_{kind}.txt"), "w") as f:
-            f.write("\n".join(lines) + "\n")
-    return root, frames
-
-
 @pytest.mark.parametrize("entries, poses", [("release", "list"), ("root", "folder")])
-def test_values_round_trip_exactly(tmp_path, entries, poses):
+def test_values_round_trip_exactly(tmp_path, entries, poses, write_void_release):
     root, frames = write_void_release(tmp_path, entries_relative_to=entries, poses=poses)
     dataset = VoidDataset(root, "train", adjacent_offsets=(-2, 2))
     assert len(dataset) == len(frames)
@@ -79,7 +31,7 @@ def test_values_round_trip_exactly(tmp_path, entries, poses):
         np.testing.assert_array_equal(dataset.load_rgb(i), sample["rgb"])
 
 
-def test_adjacency_is_clipped_within_each_sequence(tmp_path):
+def test_adjacency_is_clipped_within_each_sequence(tmp_path, write_void_release):
     root, _ = write_void_release(tmp_path)  # seqA = frames 0..4, seqB = frames 5..8
     dataset = VoidDataset(root, "train", adjacent_offsets=(-2, 2))
     # Clipped to the sequence; where clipping returns the frame itself, the opposite offset is used.
@@ -92,14 +44,14 @@ def test_adjacency_follows_list_order_of_interleaved_sequences():
     np.testing.assert_array_equal(table, [[2, 2], [3, 3], [0, 4], [1, 5], [2, 2], [3, 3]])
 
 
-def test_sequence_shorter_than_offset_names_the_sequence(tmp_path):
+def test_sequence_shorter_than_offset_names_the_sequence(tmp_path, write_void_release):
     root, _ = write_void_release(tmp_path)
     with pytest.raises(InputDataError, match="sequence 'seqB' has 4 frames, too short for the adjacency offset 4"):
         VoidDataset(root, "train", adjacent_offsets=(-4, 4))
     assert len(VoidDataset(root, "train", adjacent_offsets=())) == 9  # eval needs no adjacent frames
 
 
-def test_missing_optional_lists_fall_back(tmp_path):
+def test_missing_optional_lists_fall_back(tmp_path, write_void_release):
     root, frames = write_void_release(tmp_path, poses=None)
     os.remove(os.path.join(root, "train_validity_map.txt"))
     os.remove(os.path.join(root, "train_ground_truth.txt"))
@@ -109,7 +61,7 @@ def test_missing_optional_lists_fall_back(tmp_path):
     assert sample["cam_to_world"] is None
 
 
-def test_validity_map_masks_sparse_depth(tmp_path):
+def test_validity_map_masks_sparse_depth(tmp_path, write_void_release):
     root, frames = write_void_release(tmp_path)
     # A sparse value where the validity map says 0 is not a measurement.
     sparse_path = os.path.join(root, "data", "seqA", "sparse_depth", frames[0]["key"].split("/")[1] + ".png")
@@ -119,7 +71,7 @@ def test_validity_map_masks_sparse_depth(tmp_path):
                                   np.where(frames[0]["validity16"] > 0, frames[0]["gt16"] / np.float32(256), 0))
 
 
-def test_sparse_variant_reads_its_own_lists(tmp_path):
+def test_sparse_variant_reads_its_own_lists(tmp_path, write_void_release):
     root, frames = write_void_release(tmp_path)
     for kind in ("sparse_depth", "validity_map"):
         with open(os.path.join(root, f"train_{kind}.txt")) as f:
@@ -154,14 +106,14 @@ def _rewrite_list(root, kind, edit):
     (lambda lines: ["void_500/data/nowhere/image/1.png"] + lines[1:], "image", "exists neither under"),
     (lambda lines: [], "image", "list file is empty"),
 ])
-def test_bad_list_files_are_refused(tmp_path, edit, kind, problem):
+def test_bad_list_files_are_refused(tmp_path, edit, kind, problem, write_void_release):
     root, _ = write_void_release(tmp_path)
     _rewrite_list(root, kind, edit)
     with pytest.raises(InputDataError, match=problem):
         VoidDataset(root, "train", (-1, 1))
 
 
-def test_duplicate_frames_are_refused(tmp_path):
+def test_duplicate_frames_are_refused(tmp_path, write_void_release):
     root, _ = write_void_release(tmp_path)
     for kind in ("image", "sparse_depth", "validity_map", "ground_truth", "intrinsics", "absolute_pose"):
         _rewrite_list(root, kind, lambda lines: [lines[0]] + lines[:-1])
@@ -169,7 +121,7 @@ def test_duplicate_frames_are_refused(tmp_path):
         VoidDataset(root, "train", (-1, 1))
 
 
-def test_missing_list_and_root_are_refused(tmp_path):
+def test_missing_list_and_root_are_refused(tmp_path, write_void_release):
     root, _ = write_void_release(tmp_path)
     with pytest.raises(InputDataError, match="test_image.txt: list file not found"):
         VoidDataset(root, "test", (-1, 1))
@@ -177,12 +129,15 @@ def test_missing_list_and_root_are_refused(tmp_path):
         VoidDataset(tmp_path / "nothing", "train")
 
 
-def test_bad_files_are_reported_at_load(tmp_path):
+def test_bad_files_are_reported_at_load(tmp_path, write_void_release):
     root, frames = write_void_release(tmp_path)
     seq, ts = frames[1]["key"].split("/")
     os.remove(os.path.join(root, "data", seq, "image", ts + ".png"))
     cv2.imwrite(os.path.join(root, "data", seq, "ground_truth", frames[2]["key"].split("/")[1] + ".png"),
                 np.zeros((5, 8), np.uint16))
+    for k, folder, shape in ((3, "sparse_depth", (6, 7)), (4, "validity_map", (7, 8))):
+        cv2.imwrite(os.path.join(root, "data", seq, folder, frames[k]["key"].split("/")[1] + ".png"),
+                    np.zeros(shape, np.uint16))
     with open(os.path.join(root, "data", "seqB", "K.txt"), "w") as f:
         f.write("30 0 3.5\n0 31 2.5\n0 0 0\n")
     dataset = VoidDataset(root, "train", (-1, 1))
@@ -190,6 +145,10 @@ def test_bad_files_are_reported_at_load(tmp_path):
         dataset.load(1)
     with pytest.raises(InputDataError, match="ground_truth.*has shape \\(5, 8\\), expected \\(6, 8\\)"):
         dataset.load(2)
+    with pytest.raises(InputDataError, match="sparse_depth.*has shape \\(6, 7\\), expected \\(6, 8\\)"):
+        dataset.load(3)
+    with pytest.raises(InputDataError, match="validity_map.*has shape \\(7, 8\\), expected \\(6, 8\\)"):
+        dataset.load(4)
     with pytest.raises(InputDataError, match="seqB.K.txt: last row of K"):
         dataset.load(6)
 

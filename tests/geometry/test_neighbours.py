@@ -24,6 +24,7 @@ from jaxdc.model.config import ModelConfig
 _window = jax.jit(topk_neighbours_3d, static_argnames=("k", "radius", "dilation"))
 _exact = jax.jit(topk_neighbours_exact, static_argnames=("k",))
 _backproject = jax.jit(backproject)
+_gather = jax.jit(gather_neighbours)
 
 
 def _kd_match(points: np.ndarray, index: np.ndarray, valid: np.ndarray, k: int, margin: int) -> float:
@@ -94,7 +95,7 @@ def test_window_invariants_with_holes_and_dilation():
         assert (np.abs(dv[found]) <= 2 * dilation).all() and (np.abs(du[found]) <= 2 * dilation).all()
         assert (dv[found] % dilation == 0).all() and (du[found] % dilation == 0).all()
         # distances are the true 3-D distances to the gathered points, sorted; placeholders are 0 / self
-        gathered = np.asarray(gather_neighbours(jnp.asarray(points), nb.index))
+        gathered = np.asarray(_gather(jnp.asarray(points), nb.index))
         np.testing.assert_allclose(nb.distance, np.linalg.norm(gathered - points[..., None, :], axis=-1) * found,
                                    rtol=1e-5, atol=1e-6)
         assert (np.diff(np.where(found, nb.distance, 1e9), axis=-1)[found[..., 1:]] >= 0).all()
@@ -137,15 +138,16 @@ def test_2d_mode_is_k_nearest_in_image():
     h, w, k, radius = 7, 9, 12, 3
     nb = topk_neighbours_2d(h, w, k, radius)
     assert nb.index.shape == (1, h, w, k)
+    index, distance = np.asarray(nb.index), np.asarray(nb.distance)  # numpy: no device op per lookup below
     offsets = window_offsets(radius)
     for v, u in [(3, 4), (0, 0), (6, 8), (0, 4)]:
         inside = [(v + dv, u + du) for dv, du in offsets if 0 <= v + dv < h and 0 <= u + du < w]
         brute = np.sort([np.hypot(a - v, b - u) for a, b in inside])[:k]
-        np.testing.assert_allclose(nb.distance[0, v, u], brute, rtol=1e-6)
-        got = [divmod(int(i), w) for i in nb.index[0, v, u]]
+        np.testing.assert_allclose(distance[0, v, u], brute, rtol=1e-6)
+        got = [divmod(int(i), w) for i in index[0, v, u]]
         np.testing.assert_allclose([np.hypot(a - v, b - u) for a, b in got], brute, rtol=1e-6)
         assert len(set(got)) == k and (v, u) not in got
-    ring = {divmod(int(i), w) for i in topk_neighbours_2d(h, w, 8, 1).index[0, 3, 4]}
+    ring = {divmod(int(i), w) for i in np.asarray(topk_neighbours_2d(h, w, 8, 1).index)[0, 3, 4]}
     assert ring == {(3 + a, 4 + b) for a in (-1, 0, 1) for b in (-1, 0, 1)} - {(3, 4)}
     traced = jax.jit(lambda: topk_neighbours_2d(h, w, k, radius).index)()  # usable inside jit
     np.testing.assert_array_equal(traced, nb.index)
@@ -155,15 +157,15 @@ def test_gather_values_and_gradients():
     rng = np.random.default_rng(3)
     x = rng.normal(size=(2, 4, 5, 3)).astype(np.float32)
     index = rng.integers(0, 20, (2, 4, 5, 6)).astype(np.int32)
-    out = np.asarray(gather_neighbours(jnp.asarray(x), jnp.asarray(index)))
+    out = np.asarray(_gather(jnp.asarray(x), jnp.asarray(index)))
     np.testing.assert_array_equal(out, x.reshape(2, 20, 3)[np.arange(2)[:, None, None, None], index])
     weights = rng.normal(size=out.shape).astype(np.float32)
-    grad = jax.grad(lambda a: jnp.sum(gather_neighbours(a, jnp.asarray(index)) * weights))(jnp.asarray(x))
+    grad = jax.jit(jax.grad(lambda a: jnp.sum(gather_neighbours(a, jnp.asarray(index)) * weights)))(jnp.asarray(x))
     expected = np.zeros((2, 20, 3), np.float32)
     for b in range(2):
         np.add.at(expected[b], index[b].ravel(), weights[b].reshape(-1, 3))
     np.testing.assert_allclose(grad, expected.reshape(x.shape), rtol=1e-5, atol=1e-6)
-    shared = np.asarray(gather_neighbours(jnp.asarray(x), jnp.asarray(index[:1])))  # batch-1 index broadcasts
+    shared = np.asarray(_gather(jnp.asarray(x), jnp.asarray(index[:1])))  # batch-1 index broadcasts
     np.testing.assert_array_equal(shared[1], x[1].reshape(20, 3)[index[0]])
 
 

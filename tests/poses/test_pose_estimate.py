@@ -142,6 +142,10 @@ def test_malformed_input_raises(scene):
     rgb = sequence.rgb[I]
     with pytest.raises(InputDataError, match="K"):
         estimate.estimate_relative_pose(rgb, rgb, sparse[I], np.zeros((3, 3)), PoseConfig())
+    not_pinhole = sequence.K.copy()
+    not_pinhole[2, 2] = 2.0  # a valid-looking fx, fy but not [0, 0, 1] in the last row: poses would be wrong
+    with pytest.raises(InputDataError, match="K: last row"):
+        estimate.estimate_relative_pose(rgb, rgb, sparse[I], not_pinhole, PoseConfig())
     with pytest.raises(InputDataError, match="sparse_i"):
         estimate.estimate_relative_pose(rgb, rgb, sparse[I][:10], sequence.K, PoseConfig())
     with pytest.raises(InputDataError, match="rgb"):
