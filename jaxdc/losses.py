@@ -1,8 +1,29 @@
-"""Self-supervised loss terms (paper Eqs. 9-12): sparse MSE, multi-scale photometric, smoothness."""
+"""Self-supervised loss terms (paper Eqs. 9-12): sparse MSE, multi-scale photometric, smoothness.
+
+All functions are pure and jit-able with static shapes. Depth is (N,H,W,1) in metres (0 = no value),
+images (N,H,W,3) RGB in [0,1], K (N,3,3), T_ij (N,J,4,4) maps camera-i to camera-j coordinates.
+
+Normalisations (every term is a mean, so its size does not depend on the image or batch size):
+- sparse MSE: per image, the mean squared error over its pixels with sparse > 0 (m^2); then the mean
+  over the images that have at least one such pixel (0 when none has).
+- photometric: for every (sample, adjacent frame, scale) the L1 colour difference times
+  `intensity_scale`, averaged over the used pixels and the 3 channels (used = sparse footprint empty
+  and warp valid); the scales are summed with weight 1/2^s (s = 0 is full resolution); the pairs are
+  averaged with weight pose_valid over the whole batch, so a pair with an invalid pose contributes
+  exactly zero and a batch without any valid pose gives exactly zero.
+- smoothness: the mean over interior pixels (and images) of the two second differences (metres).
+"""
 
 from __future__ import annotations
 
 import dataclasses
+
+import jax
+import jax.numpy as jnp
+
+from jaxdc.geometry.camera import scale_intrinsics
+from jaxdc.geometry.pyramid import empty_mask_pyramid, pyramid
+from jaxdc.geometry.sampling import inverse_warp
 
 
 @dataclasses.dataclass(frozen=True)
@@ -14,3 +35,142 @@ class LossConfig:
     photometric_scales: int = 4  # scales 1, 2, 4, ... built by 2x2 average pooling, weighted 1/scale
     intensity_scale: float = 255.0  # images are in [0, 1]; the photometric L1 is on rgb * this (255 = paper)
     step_weights: tuple[float, ...] = ()  # weight per propagation step output (auxiliary loss); () = all 1
+    d0_weight: float = 1.0  # weight of Eq. 12 on the raw initial depth D0 (0 = propagation outputs only)
+
+
+def _safe_divide(numerator: jax.Array, denominator: jax.Array) -> jax.Array:
+    """numerator / denominator, and 0 where the denominator is 0 (no NaN in values or gradients)."""
+    nonzero = denominator > 0
+    return jnp.where(nonzero, numerator, 0.0) / jnp.where(nonzero, denominator, 1.0)
+
+
+def sparse_mse(depth: jax.Array, sparse: jax.Array) -> jax.Array:
+    """Eq. 9: masked MSE between the predicted depth (N,H,W,1) and the sparse depth (N,H,W,1), in m^2.
+
+    Per image the mean over pixels with sparse > 0, then the mean over images that have any; an image
+    without sparse points is left out (and a batch without any gives 0, not NaN).
+    """
+    mask = (sparse > 0).astype(depth.dtype)
+    count = jnp.sum(mask, axis=(1, 2, 3))
+    per_image = _safe_divide(jnp.sum(mask * jnp.square(depth - sparse), axis=(1, 2, 3)), count)
+    has_points = (count > 0).astype(depth.dtype)
+    return _safe_divide(jnp.sum(per_image * has_points), jnp.sum(has_points))
+
+
+def _photometric_terms(depth, rgb, rgb_adj, sparse, K, pose, pose_valid, config: LossConfig):
+    """Photometric loss (scalar) and the fraction of full-resolution pixels it used (valid pairs only).
+
+    Shapes as in `photometric_loss`. Returns (loss, coverage).
+    """
+    levels = config.photometric_scales
+    num_adjacent = rgb_adj.shape[1]
+    rgb_levels = pyramid(rgb, levels)
+    depth_levels = pyramid(depth, levels)
+    empty_levels = empty_mask_pyramid(sparse, levels)
+    # One pyramid for all adjacent frames: fold J into the batch axis, then back.
+    adj_flat = rgb_adj.reshape((-1,) + rgb_adj.shape[2:])
+    adj_levels = [a.reshape((-1, num_adjacent) + a.shape[1:]) for a in pyramid(adj_flat, levels)]
+
+    pair_loss = jnp.zeros(pose_valid.shape, depth.dtype)  # (N, J)
+    pair_coverage = jnp.zeros(pose_valid.shape, depth.dtype)
+    for s in range(levels):
+        K_s = scale_intrinsics(K, 0.5 ** s)
+        per_adjacent_loss, per_adjacent_cover = [], []
+        for j in range(num_adjacent):
+            warped, valid = inverse_warp(adj_levels[s][:, j], depth_levels[s], K_s, pose[:, j])
+            used = empty_levels[s] * valid  # (N,h,w,1)
+            diff = jnp.abs(warped - rgb_levels[s]) * config.intensity_scale
+            count = jnp.sum(used, axis=(1, 2, 3)) * diff.shape[-1]
+            per_adjacent_loss.append(_safe_divide(jnp.sum(used * diff, axis=(1, 2, 3)), count))
+            per_adjacent_cover.append(jnp.mean(used, axis=(1, 2, 3)))
+        pair_loss = pair_loss + jnp.stack(per_adjacent_loss, axis=1) / (2.0 ** s)
+        if s == 0:
+            pair_coverage = jnp.stack(per_adjacent_cover, axis=1)
+    weight = (pose_valid > 0).astype(depth.dtype)
+    # where() rather than a product: an invalid pair is exactly zero whatever its warp produced.
+    loss = _safe_divide(jnp.sum(jnp.where(weight > 0, pair_loss, 0.0)), jnp.sum(weight))
+    coverage = _safe_divide(jnp.sum(weight * pair_coverage), jnp.sum(weight))
+    return loss, coverage
+
+
+def photometric_loss(depth: jax.Array, rgb: jax.Array, rgb_adj: jax.Array, sparse: jax.Array, K: jax.Array,
+                     pose: jax.Array, pose_valid: jax.Array, config: LossConfig) -> jax.Array:
+    """Eq. 10: multi-scale L1 between rgb (N,H,W,3) and each adjacent frame rgb_adj (N,J,H,W,3) warped
+    into view i with depth (N,H,W,1), K (N,3,3) and T_ij = pose (N,J,4,4); pose_valid (N,J) in {0,1}.
+
+    Used pixels: the sparse map is empty over the pixel's footprint at that scale and the warp is valid.
+    Scale s (s = 0 .. photometric_scales-1) pools rgb, rgb_adj and depth s times by 2x2 averages,
+    scales K by 1/2^s and has weight 1/2^s. Colour differences are in units of rgb * intensity_scale.
+    Normalised as in the module docstring; 0 for pairs whose pose is invalid.
+    """
+    return _photometric_terms(depth, rgb, rgb_adj, sparse, K, pose, pose_valid, config)[0]
+
+
+def smoothness_loss(depth: jax.Array) -> jax.Array:
+    """Eq. 11: mean over interior pixels of |2 d_c - d_l - d_r| + |2 d_c - d_u - d_d| (metres).
+
+    depth: (N,H,W,1), H and W >= 3. Zero for any depth that is affine in (u, v) (a fronto-parallel
+    plane, a ramp).
+    """
+    centre = depth[:, 1:-1, 1:-1]
+    horizontal = jnp.abs(2.0 * centre - depth[:, 1:-1, :-2] - depth[:, 1:-1, 2:])
+    vertical = jnp.abs(2.0 * centre - depth[:, :-2, 1:-1] - depth[:, 2:, 1:-1])
+    return jnp.mean(horizontal + vertical)
+
+
+def _step_weights(config: LossConfig, num_steps: int) -> tuple[float, ...]:
+    weights = config.step_weights or (1.0,) * num_steps
+    if len(weights) != num_steps:
+        raise ValueError(f"loss.step_weights has {len(weights)} entries; the model makes {num_steps} "
+                         "propagation steps")
+    return tuple(float(w) for w in weights)
+
+
+def total_loss(outputs: dict, batch: dict, config: LossConfig) -> tuple[jax.Array, dict]:
+    """Eq. 12 on every propagation step's depth, averaged with the step weights.
+
+    outputs: the model's dict with d0 (N,H,W,1) and depths (T,N,H,W,1). batch: rgb, sparse, K,
+    rgb_adj, pose, pose_valid as in the data pipeline. For each depth D,
+    L(D) = sparse_weight * MSE(D) + gamma_1 * GC(D) + gamma_2 * GD(D) with gamma_1 = 0 when
+    geometry_consistency is off (the photometric term is then not computed at all). The total is
+    (d0_weight * L(D0) + sum_t w_t L(D_t)) / (d0_weight + sum_t w_t): a weighted mean, so its scale does
+    not grow with T. D0 takes part when d0_weight > 0 (default 1): the model re-inserts the sparse depths
+    into every propagation output (model.replace_sparse), which makes Eq. 9 identically zero there, so
+    the raw D0 is where the sparse term supervises anything.
+
+    Returns (loss, metrics) where metrics holds the loss, each unweighted term averaged with the same
+    weights as the total (sparse_mse m^2, photometric in intensity units, smoothness m), the
+    photometric coverage (fraction of full-resolution pixels used, valid pairs, final depth) and the
+    fraction of valid poses.
+    """
+    depths = outputs["depths"]
+    weights = _step_weights(config, depths.shape[0])
+    if config.d0_weight > 0:
+        depths = jnp.concatenate([outputs["d0"][None], depths], axis=0)
+        weights = (float(config.d0_weight),) + weights
+    weights = jnp.asarray(weights, jnp.float32) / sum(weights)
+
+    def terms(depth):
+        mse = sparse_mse(depth, batch["sparse"])
+        smooth = smoothness_loss(depth)
+        if config.geometry_consistency:
+            photo, coverage = _photometric_terms(depth, batch["rgb"], batch["rgb_adj"], batch["sparse"],
+                                                 batch["K"], batch["pose"], batch["pose_valid"], config)
+        else:
+            photo, coverage = jnp.zeros((), depth.dtype), jnp.zeros((), depth.dtype)
+        return mse, photo, smooth, coverage
+
+    # vmap over the steps: one batched warp instead of T unrolled copies in the compiled step.
+    mse, photo, smooth, coverage = jax.vmap(terms)(depths)
+    gamma_1 = config.gamma_photometric if config.geometry_consistency else 0.0
+    per_step = config.sparse_weight * mse + gamma_1 * photo + config.gamma_smoothness * smooth
+    loss = jnp.sum(weights * per_step)
+    metrics = {
+        "loss": loss,
+        "sparse_mse": jnp.sum(weights * mse),
+        "photometric": jnp.sum(weights * photo),
+        "smoothness": jnp.sum(weights * smooth),
+        "photometric_coverage": coverage[-1],
+        "pose_valid_fraction": jnp.mean((batch["pose_valid"] > 0).astype(jnp.float32)),
+    }
+    return loss, metrics

@@ -1,0 +1,172 @@
+"""`jaxdc train`: the training loop (progress bar, JSON-line metrics, checkpoints, resume).
+
+Every `train.log_every` steps (and at the last step) one JSON line goes to <workdir>/metrics.jsonl: the
+step, the mean of every step metric over the steps since the previous line (`skipped` and
+`learning_rate` are the latest values), images_per_sec and seconds_per_step of that window (the first
+window includes compilation). TensorBoard scalars go to <workdir>/tensorboard when the `tensorboard`
+package is installed (nothing otherwise). Checkpoints every `train.checkpoint_every` steps and at the end
+(layout: `jaxdc.train.checkpoint`).
+
+With several devices the step runs data-parallel over all of them (`jaxdc.train.distributed`: batch
+split over a device mesh, state replicated; train.batch_size is the global batch); with several
+processes each reads its own rows of every batch, and only process 0 writes config.json, metrics,
+TensorBoard and the progress bar. With one device nothing of that is involved.
+
+`resume=True` restores the latest checkpoint (parameters, optimiser state, step, RNG key, data iterator
+position) and continues; because every batch is a pure function of (seed, step) and the step is
+deterministic, the continued run matches an uninterrupted one step for step. Metric lines logged after
+that checkpoint by the interrupted run are dropped.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import jax
+import numpy as np
+from tqdm import tqdm
+
+from jaxdc.config import Config, ConfigError, config_to_json
+from jaxdc.data.pipeline import make_train_iterator, steps_per_epoch
+from jaxdc.train import distributed
+from jaxdc.train.checkpoint import CHECKPOINTS, Checkpointer
+from jaxdc.train.state import build_model, create_train_state
+from jaxdc.train.step import optimizer_and_step, step_inputs
+
+LATEST_VALUE_METRICS = ("skipped", "learning_rate")  # logged as the window's last value, not its mean
+
+
+def total_steps(config: Config, epoch_steps: int) -> int:
+    """train.num_steps if > 0, else train.epochs epochs of `epoch_steps` steps."""
+    return config.train.num_steps if config.train.num_steps > 0 else max(1, round(config.train.epochs * epoch_steps))
+
+
+def summarise(window: list[dict], seconds: float, batch_size: int) -> dict:
+    """One log record from the host metrics of consecutive steps (module docstring)."""
+    record = {}
+    for key in window[0]:
+        values = [float(m[key]) for m in window]
+        record[key] = values[-1] if key in LATEST_VALUE_METRICS else float(np.mean(values))
+    record["images_per_sec"] = len(window) * batch_size / seconds
+    record["seconds_per_step"] = seconds / len(window)
+    return record
+
+
+class _TensorBoard:
+    """Scalar summaries through tensorboard's own writer when that package is installed; else no-op."""
+
+    def __init__(self, logdir: str | None):
+        if logdir is None:  # not the logging process
+            self.writer = None
+            return
+        try:
+            from tensorboard.summary import Writer
+        except ImportError:
+            self.writer = None
+        else:
+            self.writer = Writer(logdir)
+
+    def write(self, step: int, record: dict) -> None:
+        if self.writer is not None:
+            for key, value in record.items():
+                self.writer.add_scalar(key, value, step=step)
+            self.writer.flush()
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+
+
+def _truncate_metrics(path: str, step: int) -> None:
+    """Drops the metric lines after `step` (logged by a run that was killed before its next checkpoint)."""
+    if not os.path.isfile(path):
+        return
+    with open(path) as f:
+        kept = [line for line in f if line.strip() and json.loads(line)["step"] <= step]
+    with open(path, "w") as f:
+        f.writelines(kept)
+
+
+def train(config: Config, resume: bool = False) -> dict:
+    """Trains `config` in config.train.workdir; returns a summary dict.
+
+    Summary keys: workdir, checkpoint_dir, start_step, steps (final step), steps_per_epoch, final
+    (the last metrics record), steps_per_sec (steady state: excluding the first window, which compiles;
+    null if there was only one window).
+    A fresh run refuses a workdir that already holds checkpoints (ConfigError): pass resume=True to
+    continue it, or choose another train.workdir.
+    """
+    for name in ("batch_size", "log_every", "checkpoint_every", "max_checkpoints"):
+        if getattr(config.train, name) < 1:
+            raise ConfigError(f"train.{name} must be >= 1, got {getattr(config.train, name)}")
+    logging = distributed.is_logging_process()
+    workdir = os.path.abspath(config.train.workdir)
+    os.makedirs(workdir, exist_ok=True)
+    checkpointer = Checkpointer(os.path.join(workdir, CHECKPOINTS), config.train.max_checkpoints)
+    if not resume and checkpointer.latest_step() is not None:
+        checkpointer.close()
+        raise ConfigError(f"{workdir} already holds checkpoints of a run: resume it (--resume) or choose another "
+                          "train.workdir")
+    if logging:
+        with open(os.path.join(workdir, "config.json"), "w") as f:
+            f.write(config_to_json(config) + "\n")
+
+    epoch_steps = steps_per_epoch(config)
+    num_steps = total_steps(config, epoch_steps)
+    mesh = distributed.training_mesh(config.train.batch_size)  # None with one device
+    optimizer, train_step = optimizer_and_step(config.train, epoch_steps, config.loss)
+    state = create_train_state(build_model(config), optimizer, config.seed)
+    if mesh is not None:
+        train_step = distributed.sharded_train_step(optimizer, config.loss, mesh)
+        state = distributed.replicate(state, mesh)
+    if jax.process_count() > 1:
+        iterator = distributed.process_train_iterator(config, start_step=0)
+    else:
+        iterator = make_train_iterator(config, start_step=0)
+    metrics_path = os.path.join(workdir, "metrics.jsonl")
+    if resume and checkpointer.latest_step() is not None:
+        state = checkpointer.restore(state, iterator)
+        if logging:
+            _truncate_metrics(metrics_path, int(state.step))
+            print(f"resuming {workdir} at step {int(state.step)}")
+    elif logging and os.path.exists(metrics_path):
+        os.remove(metrics_path)  # no checkpoint: a fresh run, whatever an earlier attempt logged
+    start = step = int(state.step)
+
+    board = _TensorBoard(os.path.join(workdir, "tensorboard") if logging else None)
+    batch_size = config.train.batch_size
+    window, window_start, final, rates = [], time.perf_counter(), {}, []
+    progress = tqdm(total=num_steps, initial=step, desc="train", unit="step", disable=None if logging else True,
+                    dynamic_ncols=True)
+    try:
+        with open(metrics_path if logging else os.devnull, "a") as log:
+            while step < num_steps:
+                batch = step_inputs(next(iterator))
+                if mesh is not None:
+                    batch = distributed.place_batch(batch, mesh)
+                state, metrics = train_step(state, batch)
+                step += 1
+                window.append(metrics)
+                if step % config.train.log_every == 0 or step == num_steps:
+                    host = jax.device_get(window)
+                    seconds = time.perf_counter() - window_start
+                    final = {"step": step, **summarise(host, seconds, batch_size)}
+                    log.write(json.dumps(final) + "\n")
+                    log.flush()
+                    board.write(step, final)
+                    if step - len(window) > start:  # not the compiling first window
+                        rates.append(len(window) / seconds)
+                    progress.set_postfix(loss=f"{final['loss']:.4g}", img_s=f"{final['images_per_sec']:.1f}")
+                    window, window_start = [], time.perf_counter()
+                if step % config.train.checkpoint_every == 0 or step == num_steps:
+                    checkpointer.save(state, iterator, config)
+                progress.update(1)
+    finally:
+        progress.close()
+        board.close()
+        checkpointer.close()
+    return {"workdir": workdir, "checkpoint_dir": checkpointer.directory, "start_step": start, "steps": step,
+            "steps_per_epoch": epoch_steps, "final": final,
+            "steps_per_sec": float(np.mean(rates)) if rates else None}

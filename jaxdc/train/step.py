@@ -1,0 +1,110 @@
+"""The single jitted train step: (state, batch) -> (state, metrics).
+
+Forward (nnx.merge of the state's graph and arrays), Eq. 12 loss on every propagation step, gradients,
+one Adam update. A step whose loss or gradients are not finite keeps the old parameters, optimiser state
+and other variables (a `jnp.where` over the trees) and increments `skipped`; `step` always advances
+because the batch was consumed.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import nnx
+
+from jaxdc.losses import LossConfig, total_loss
+from jaxdc.train.config import TrainConfig
+from jaxdc.train.state import TrainState, current_learning_rate, make_optimizer
+
+# Batch keys the step reads (the pipeline's `index` stays on the host). gt only feeds monitor metrics.
+STEP_KEYS = ("rgb", "sparse", "K", "rgb_adj", "pose", "pose_valid", "gt")
+
+
+def step_inputs(batch: dict) -> dict:
+    """The arrays of a pipeline batch the step reads, as float32 numpy (stable dtypes: one compilation)."""
+    return {key: np.asarray(batch[key], np.float32) for key in STEP_KEYS}
+
+
+def _monitor(prediction: jax.Array, gt: jax.Array) -> dict:
+    """MAE and RMSE (metres) of the final depth where gt > 0: watched, never trained on (0 without gt)."""
+    mask = (gt > 0).astype(prediction.dtype)
+    count = jnp.maximum(jnp.sum(mask), 1.0)
+    error = jax.lax.stop_gradient(prediction) - gt
+    return {"monitor_mae": jnp.sum(mask * jnp.abs(error)) / count,
+            "monitor_rmse": jnp.sqrt(jnp.sum(mask * jnp.square(error)) / count)}
+
+
+def _select(keep_new: jax.Array, new, old):
+    return jax.tree.map(lambda a, b: jnp.where(keep_new, a, b), new, old)
+
+
+def train_step_fn(optimizer: optax.GradientTransformation, loss_config: LossConfig
+                  ) -> Callable[[TrainState, dict], tuple[TrainState, dict]]:
+    """The un-jitted step for `optimizer` and `loss_config` (wrap it with jax.jit and shardings to run).
+
+    batch: `step_inputs` arrays: rgb (B,H,W,3), sparse (B,H,W,1), K (B,3,3), rgb_adj (B,J,H,W,3),
+    pose (B,J,4,4), pose_valid (B,J), gt (B,H,W,1). Metrics are float32 scalars: the loss terms of
+    `total_loss`, grad_norm (global L2 norm of the gradients), learning_rate (of this update), finite
+    (1 if the update was applied), skipped (updates skipped so far), monitor_mae / monitor_rmse.
+    """
+
+    def step(state: TrainState, batch: dict) -> tuple[TrainState, dict]:
+        def loss_fn(params):
+            model = nnx.merge(state.graphdef, params, state.rest)
+            outputs = model(batch["rgb"], batch["sparse"], batch["K"])
+            loss, metrics = total_loss(outputs, batch, loss_config)
+            rest = nnx.state(model, nnx.Not(nnx.Param))
+            return loss, (metrics, rest, outputs["depths"][-1])
+
+        (loss, (metrics, rest, prediction)), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params)
+        grad_norm = optax.tree.norm(grads)
+        finite = jnp.isfinite(loss) & jnp.isfinite(grad_norm)  # a NaN/inf anywhere makes the norm non-finite
+        updates, opt_state = optimizer.update(grads, state.opt_state, state.params)
+        params = optax.apply_updates(state.params, updates)
+        skipped = state.skipped + (~finite).astype(jnp.int32)
+        new_state = state.replace(
+            params=_select(finite, params, state.params),
+            rest=_select(finite, rest, state.rest),
+            opt_state=_select(finite, opt_state, state.opt_state),
+            step=state.step + 1,
+            skipped=skipped,
+        )
+        metrics = dict(metrics)
+        metrics.update(_monitor(prediction, batch["gt"]))
+        metrics.update(grad_norm=grad_norm, learning_rate=current_learning_rate(opt_state),
+                       finite=finite.astype(jnp.float32), skipped=skipped.astype(jnp.float32))
+        return new_state, metrics
+
+    return step
+
+
+def make_train_step(optimizer: optax.GradientTransformation, loss_config: LossConfig
+                    ) -> Callable[[TrainState, dict], tuple[TrainState, dict]]:
+    """`train_step(state, batch) -> (state, metrics)`: `train_step_fn` under one jax.jit, state donated.
+
+    The input state's buffers are reused for the output: do not touch the passed-in state afterwards.
+    Stable shapes and dtypes (`step_inputs`) give exactly one compilation per run.
+    """
+    return jax.jit(train_step_fn(optimizer, loss_config), donate_argnums=0)
+
+
+@functools.lru_cache(maxsize=16)
+def _optimizer_and_step(learning_rate: float, lr_halving_epochs: float, steps_per_epoch: int,
+                        loss_config: LossConfig):
+    optimizer = make_optimizer(TrainConfig(learning_rate=learning_rate, lr_halving_epochs=lr_halving_epochs),
+                               steps_per_epoch)
+    return optimizer, make_train_step(optimizer, loss_config)
+
+
+def optimizer_and_step(train: TrainConfig, steps_per_epoch: int, loss_config: LossConfig):
+    """(optimizer, train_step) for these settings, shared within the process.
+
+    Repeated `train()` calls with the same optimiser and loss settings (a resumed run, ablations, tests)
+    reuse one jitted step, so they compile once; the workdir and loop settings do not matter.
+    """
+    return _optimizer_and_step(train.learning_rate, train.lr_halving_epochs, steps_per_epoch, loss_config)

@@ -1,0 +1,222 @@
+"""Loss terms (Eqs. 9-12): values by hand, invariances, pose validity and the ablation switch."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxdc.data.synth import render_sequence
+from jaxdc.geometry.camera import scale_intrinsics
+from jaxdc.geometry.pyramid import pyramid
+from jaxdc.geometry.sampling import inverse_warp
+from jaxdc.losses import LossConfig, photometric_loss, smoothness_loss, sparse_mse, total_loss
+
+H, W = 32, 32
+SMALL = LossConfig(photometric_scales=2)  # two scales keep the compiled loss graphs small (test time)
+
+
+def _K(batch: int, f: float = 30.0) -> np.ndarray:
+    K = np.array([[f, 0.0, (W - 1) / 2], [0.0, f, (H - 1) / 2], [0.0, 0.0, 1.0]], np.float32)
+    return np.repeat(K[None], batch, axis=0)
+
+
+def _random_batch(seed: int = 0, batch: int = 2, adjacent: int = 2) -> dict:
+    rng = np.random.default_rng(seed)
+    sparse = np.where(rng.random((batch, H, W, 1)) < 0.05, rng.uniform(1.0, 3.0, (batch, H, W, 1)), 0.0)
+    pose = np.tile(np.eye(4, dtype=np.float32), (batch, adjacent, 1, 1))
+    pose[:, :, 0, 3] = 0.05  # a small sideways motion
+    return {
+        "rgb": rng.random((batch, H, W, 3)).astype(np.float32),
+        "rgb_adj": rng.random((batch, adjacent, H, W, 3)).astype(np.float32),
+        "sparse": sparse.astype(np.float32),
+        "K": _K(batch),
+        "pose": pose,
+        "pose_valid": np.ones((batch, adjacent), np.float32),
+    }
+
+
+# Jitted once per (shapes, config): eager dispatch of the warps would dominate the test time.
+_photometric_jit = jax.jit(photometric_loss, static_argnames="config")
+_total_jit = jax.jit(total_loss, static_argnames="config")
+
+
+def _photometric(depth, batch, config=LossConfig()):
+    return _photometric_jit(depth, batch["rgb"], batch["rgb_adj"], batch["sparse"], batch["K"], batch["pose"],
+                            batch["pose_valid"], config=config)
+
+
+def test_sparse_mse_by_hand_and_images_without_points():
+    depth = np.full((2, 4, 4, 1), 2.0, np.float32)
+    sparse = np.zeros_like(depth)
+    sparse[0, 0, 0, 0], sparse[0, 1, 2, 0], sparse[0, 3, 3, 0] = 1.0, 2.5, 4.0  # errors 1, 0.5, 2
+    expected_image0 = (1.0 + 0.25 + 4.0) / 3
+    # Image 1 has no sparse pixel: it is left out of the batch mean, not counted as 0.
+    np.testing.assert_allclose(sparse_mse(depth, sparse), expected_image0, rtol=1e-6)
+    sparse[1, 2, 2, 0] = 3.0  # error 1 on the only point of image 1
+    np.testing.assert_allclose(sparse_mse(depth, sparse), (expected_image0 + 1.0) / 2, rtol=1e-6)
+    empty = sparse_mse(depth, np.zeros_like(depth))
+    grad = jax.grad(lambda d: sparse_mse(d, jnp.zeros_like(d)))(jnp.asarray(depth))
+    assert float(empty) == 0.0 and np.all(np.asarray(grad) == 0.0)
+
+
+def test_smoothness_zero_on_plane_and_ramp_and_by_hand():
+    v, u = np.meshgrid(np.arange(H, dtype=np.float32), np.arange(W, dtype=np.float32), indexing="ij")
+    plane = np.full((1, H, W, 1), 2.5, np.float32)
+    ramp = (1.0 + 0.03 * u + 0.02 * v)[None, ..., None].astype(np.float32)
+    np.testing.assert_allclose(smoothness_loss(plane), 0.0, atol=1e-7)
+    np.testing.assert_allclose(smoothness_loss(ramp), 0.0, atol=1e-6)
+    spike = np.zeros((1, 3, 3, 1), np.float32)
+    spike[0, 1, 1, 0] = 1.0  # the one interior pixel: |2 - 0 - 0| + |2 - 0 - 0| = 4
+    np.testing.assert_allclose(smoothness_loss(spike), 4.0, rtol=1e-6)
+    np.testing.assert_allclose(smoothness_loss(0.5 * u[None, ..., None] ** 2), 1.0, rtol=1e-6)  # d'' = 1
+
+
+def test_photometric_by_hand_with_identity_pose():
+    """Identity pose: the warp samples rgb_j at (nearly) integer pixels, so each scale is a masked mean of
+    |rgb_j - rgb_i| over the pixels whose footprint has no sparse depth and whose warp is valid."""
+    batch = _random_batch(batch=1, adjacent=1)
+    batch["pose"][:] = np.eye(4, dtype=np.float32)
+    depth = np.full((1, H, W, 1), 2.0, np.float32)
+
+    def pool(x, times):
+        for _ in range(times):
+            x = x.reshape(x.shape[0], x.shape[1] // 2, 2, x.shape[2] // 2, 2, x.shape[3]).mean(axis=(2, 4))
+        return x
+
+    expected = 0.0
+    for level in range(2):
+        rgb_i, rgb_j = pool(batch["rgb"], level), pool(batch["rgb_adj"][:, 0], level)
+        empty = pool((batch["sparse"] <= 0).astype(np.float32), level) == 1.0  # whole footprint empty
+        # The round trip back-project/project may put border pixels a rounding error outside the image.
+        _, valid = inverse_warp(rgb_j, pool(depth, level), scale_intrinsics(batch["K"], 0.5 ** level),
+                                batch["pose"][:, 0])
+        used = np.broadcast_to(empty & (np.asarray(valid) > 0), rgb_i.shape)
+        expected += np.abs(rgb_j - rgb_i)[used].mean() * 255.0 / 2 ** level
+        np.testing.assert_allclose(_photometric(depth, batch, LossConfig(photometric_scales=level + 1)),
+                                   expected, rtol=1e-5)
+
+
+def test_photometric_exactly_zero_for_invalid_poses():
+    batch = _random_batch()
+    depth = jnp.full((2, H, W, 1), 2.0)
+    batch["pose_valid"][:] = 0.0
+    loss, grad = jax.jit(jax.value_and_grad(lambda d: _photometric(d, batch, SMALL)))(depth)
+    assert float(loss) == 0.0 and np.all(np.asarray(grad) == 0.0)
+    # Sample 0 invalid, sample 1 valid: the batch loss is that of sample 1 alone.
+    batch["pose_valid"][1] = 1.0
+    alone = {k: v[1:] for k, v in batch.items()}
+    np.testing.assert_allclose(_photometric(depth, batch, SMALL), _photometric(depth[1:], alone, SMALL), rtol=1e-6)
+    assert float(_photometric(depth, batch, SMALL)) > 1.0
+
+
+def _plane_pair(height: int, width: int):
+    """Analytic scene: the tilted plane Z = 2 + 0.3 X with a smooth colour texture on it, seen by camera i
+    at the origin and camera j moved and turned slightly. Returns (rgb_i, rgb_j, depth_i, K, T_ij)."""
+    f = 30.0
+    K = np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1]], np.float64)
+    angle = np.deg2rad(2.0)
+    cam_j = np.eye(4)
+    cam_j[:3, :3] = [[np.cos(angle), 0, np.sin(angle)], [0, 1, 0], [-np.sin(angle), 0, np.cos(angle)]]
+    cam_j[:3, 3] = [0.08, 0.03, 0.05]
+
+    def render(cam_to_world):
+        v, u = np.meshgrid(np.arange(height), np.arange(width), indexing="ij")
+        rays = np.stack([u, v, np.ones_like(u)], -1) @ np.linalg.inv(K).T @ cam_to_world[:3, :3].T
+        origin = cam_to_world[:3, 3]
+        # (origin + t ray) on Z - 0.3 X = 2.
+        t = (2.0 - origin[2] + 0.3 * origin[0]) / (rays[..., 2] - 0.3 * rays[..., 0])
+        points = origin + t[..., None] * rays
+        x, y = points[..., 0], points[..., 1]
+        rgb = np.stack([0.5 + 0.4 * np.sin(3 * x + 1), 0.5 + 0.4 * np.cos(4 * y), 0.5 + 0.3 * np.sin(2 * x + 3 * y)],
+                       -1)
+        return rgb.astype(np.float32), (t * rays[..., 2]).astype(np.float32)  # z: depth for camera i
+
+    rgb_i, depth_i = render(np.eye(4))
+    rgb_j, _ = render(cam_j)
+    T_ij = np.linalg.inv(cam_j)  # camera i is the world frame
+    return rgb_i, rgb_j, depth_i[..., None], K.astype(np.float32), T_ij.astype(np.float32)
+
+
+def _pair_loss(rgb_i, rgb_j, depth, K, T_ij, config=LossConfig()):
+    return float(_photometric_jit(jnp.asarray(depth)[None], rgb_i[None], rgb_j[None, None],
+                                  jnp.zeros((1,) + depth.shape), K[None], T_ij[None, None], jnp.ones((1, 1)),
+                                  config=config))
+
+
+def test_photometric_near_zero_for_exact_depth_and_pose_on_analytic_plane():
+    rgb_i, rgb_j, depth, K, T_ij = _plane_pair(H, W)
+    full_resolution = LossConfig(photometric_scales=1)
+    exact = _pair_loss(rgb_i, rgb_j, depth, K, T_ij, full_resolution)
+    assert exact < 0.5, exact  # intensity units (0-255): only bilinear interpolation error remains
+    assert _pair_loss(rgb_i, rgb_j, depth * 1.3, K, T_ij, full_resolution) > 5 * exact
+    assert _pair_loss(rgb_i, rgb_j, depth, K, np.eye(4, dtype=np.float32), full_resolution) > 20 * exact
+    # The coarse scales alias the texture (4 pixels per period at 1/8): a floor, still well below wrong depth.
+    assert _pair_loss(rgb_i, rgb_j, depth, K, T_ij) < 0.5 * _pair_loss(rgb_i, rgb_j, depth * 1.3, K, T_ij)
+
+
+def test_photometric_lowest_for_true_depth_and_pose_on_rendered_sequence():
+    """render_sequence frames 0 and 5 (2x supersampled, then pooled to 32x32 so textures are not aliased):
+    occlusions and out-of-view borders leave a floor, but the true depth and pose beat wrong ones."""
+    seq = render_sequence(0, frames=6, height=2 * H, width=2 * W)
+    rgb = np.asarray(pyramid(jnp.asarray(seq.rgb), 2)[-1])
+    depth = np.asarray(pyramid(jnp.asarray(seq.depth[..., None]), 2)[-1])
+    K = np.asarray(scale_intrinsics(jnp.asarray(seq.K, jnp.float32), 0.5))
+    T_05 = (np.linalg.inv(seq.cam_to_world[5]) @ seq.cam_to_world[0]).astype(np.float32)
+    exact = _pair_loss(rgb[0], rgb[5], depth[0], K, T_05)
+    assert exact < 0.7 * _pair_loss(rgb[0], rgb[5], depth[0] * 1.5, K, T_05)
+    assert exact < 0.7 * _pair_loss(rgb[0], rgb[5], depth[0] * 0.7, K, T_05)
+    assert exact < 0.3 * _pair_loss(rgb[0], rgb[5], depth[0], K, np.eye(4, dtype=np.float32))
+
+
+def _outputs(batch_size: int = 2, steps: int = 2, seed: int = 1) -> dict:
+    rng = np.random.default_rng(seed)
+    depths = rng.uniform(1.5, 2.5, (steps, batch_size, H, W, 1)).astype(np.float32)
+    return {"d0": rng.uniform(1.5, 2.5, (batch_size, H, W, 1)).astype(np.float32), "depths": depths}
+
+
+def _eq12(depth, batch, config):
+    gamma_1 = config.gamma_photometric if config.geometry_consistency else 0.0
+    return (sparse_mse(depth, batch["sparse"]) + gamma_1 * _photometric(depth, batch, config)
+            + config.gamma_smoothness * smoothness_loss(depth))
+
+
+def test_total_loss_is_step_weighted_mean_of_eq12():
+    batch, outputs = _random_batch(), _outputs()
+    config = dataclasses.replace(SMALL, step_weights=(1.0, 3.0), d0_weight=0.0)
+    loss, metrics = _total_jit(outputs, batch, config=config)
+    per_step = [_eq12(outputs["depths"][t], batch, config) for t in range(2)]
+    np.testing.assert_allclose(loss, (per_step[0] + 3 * per_step[1]) / 4, rtol=1e-5)
+    np.testing.assert_allclose(metrics["loss"], loss, rtol=0)
+    np.testing.assert_allclose(metrics["pose_valid_fraction"], 1.0)
+    assert 0.0 < float(metrics["photometric_coverage"]) <= 1.0
+    with_d0 = dataclasses.replace(config, d0_weight=2.0)
+    expected = (2 * _eq12(outputs["d0"], batch, config) + per_step[0] + 3 * per_step[1]) / 6
+    np.testing.assert_allclose(_total_jit(outputs, batch, config=with_d0)[0], expected, rtol=1e-5)
+
+
+def test_geometry_consistency_switch_removes_the_photometric_term():
+    batch, outputs = _random_batch(), _outputs()
+    on = SMALL
+    off = dataclasses.replace(on, geometry_consistency=False)
+    loss_on, metrics_on = _total_jit(outputs, batch, config=on)
+    loss_off, metrics_off = _total_jit(outputs, batch, config=off)
+    assert float(metrics_off["photometric"]) == 0.0 and float(metrics_on["photometric"]) > 1.0
+    np.testing.assert_allclose(loss_off, metrics_off["sparse_mse"] + 0.1 * metrics_off["smoothness"], rtol=1e-6)
+    np.testing.assert_allclose(loss_on - loss_off, 0.1 * metrics_on["photometric"], rtol=1e-5)
+    # Without the term, photometric inputs do not matter at all.
+    batch["rgb_adj"] = batch["rgb_adj"][..., ::-1].copy()
+    np.testing.assert_allclose(_total_jit(outputs, batch, config=off)[0], loss_off, rtol=0)
+
+
+def test_total_loss_valid_pose_fraction_and_gradient_finite_without_valid_pose():
+    batch, outputs = _random_batch(), _outputs()
+    batch["pose_valid"][:] = [[1.0, 0.0], [0.0, 0.0]]
+    _, metrics = _total_jit(outputs, batch, config=SMALL)
+    np.testing.assert_allclose(metrics["pose_valid_fraction"], 0.25)
+    batch["pose_valid"][:] = 0.0
+    grad = jax.jit(jax.grad(lambda d: total_loss({"d0": outputs["d0"], "depths": d}, batch, SMALL)[0]))(
+        jnp.asarray(outputs["depths"]))
+    assert np.all(np.isfinite(np.asarray(grad)))

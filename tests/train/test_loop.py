@@ -1,0 +1,98 @@
+"""The training loop: metrics lines, config, checkpoints, resume equivalence, load_model."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import jax
+import numpy as np
+import pytest
+from conftest import tiny_config
+from flax import nnx
+
+from jaxdc.config import ConfigError, config_from_dict
+from jaxdc.train import loop
+from jaxdc.train.checkpoint import load_model
+from jaxdc.train.step import step_inputs
+
+
+class Killed(Exception):
+    """Stands in for the process dying mid-run."""
+
+
+def read_lines(workdir):
+    with open(os.path.join(workdir, "metrics.jsonl")) as f:
+        return [json.loads(line) for line in f]
+
+
+def variables(model):
+    return jax.tree.leaves(jax.device_get(nnx.state(model)))
+
+
+@pytest.fixture(scope="module")
+def runs(dataset_root, tmp_path_factory):
+    """An uninterrupted 4-step run, and one killed after step 3 (last checkpoint: step 2) then resumed."""
+    base = tmp_path_factory.mktemp("runs")
+    full_dir, resumed_dir = str(base / "full"), str(base / "resumed")
+    full = loop.train(tiny_config(dataset_root, full_dir))
+
+    calls = {"n": 0}
+
+    def dies_at_step_4(batch):
+        calls["n"] += 1
+        if calls["n"] == 4:
+            raise Killed()
+        return step_inputs(batch)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(loop, "step_inputs", dies_at_step_4)
+        with pytest.raises(Killed):
+            loop.train(tiny_config(dataset_root, resumed_dir))
+    killed_lines = read_lines(resumed_dir)
+    resumed = loop.train(tiny_config(dataset_root, resumed_dir), resume=True)
+    return {"full": full, "resumed": resumed, "full_dir": full_dir, "resumed_dir": resumed_dir,
+            "killed_lines": killed_lines, "root": dataset_root}
+
+
+def test_resumed_run_matches_uninterrupted_run_step_for_step(runs):
+    assert [r["step"] for r in runs["killed_lines"]] == [1, 2, 3]
+    assert runs["resumed"]["start_step"] == 2 and runs["resumed"]["steps"] == 4
+    full, resumed = read_lines(runs["full_dir"]), read_lines(runs["resumed_dir"])
+    assert [r["step"] for r in resumed] == [1, 2, 3, 4]  # the killed run's line for step 3 was replaced
+    for a, b in zip(full, resumed):
+        for key in ("loss", "sparse_mse", "photometric", "smoothness", "grad_norm", "learning_rate"):
+            assert a[key] == b[key], (a["step"], key)
+    model_full, _ = load_model(runs["full_dir"])
+    model_resumed, _ = load_model(runs["resumed_dir"])
+    for a, b in zip(variables(model_full), variables(model_resumed)):
+        np.testing.assert_array_equal(a, b)  # bitwise
+
+
+def test_metrics_lines_and_config_json(runs):
+    lines = read_lines(runs["full_dir"])
+    assert [r["step"] for r in lines] == [1, 2, 3, 4]
+    for key in ("loss", "sparse_mse", "photometric", "smoothness", "photometric_coverage", "pose_valid_fraction",
+                "grad_norm", "learning_rate", "skipped", "images_per_sec", "seconds_per_step"):
+        assert all(np.isfinite(r[key]) for r in lines), key
+    assert all(r["pose_valid_fraction"] == 1.0 and r["skipped"] == 0.0 for r in lines)
+    with open(os.path.join(runs["full_dir"], "config.json")) as f:
+        assert config_from_dict(json.load(f)) == tiny_config(runs["root"], runs["full_dir"])
+    assert runs["full"]["steps"] == 4 and runs["full"]["steps_per_epoch"] == 4
+    assert sorted(os.listdir(os.path.join(runs["full_dir"], "checkpoints"))) == ["2", "4"]
+
+
+def test_load_model_accepts_workdir_checkpoints_folder_and_step_folder(runs):
+    workdir = runs["full_dir"]
+    latest, config = load_model(workdir)
+    assert config == tiny_config(runs["root"], workdir)
+    for path in (os.path.join(workdir, "checkpoints"), os.path.join(workdir, "checkpoints", "4")):
+        for a, b in zip(variables(latest), variables(load_model(path)[0])):
+            np.testing.assert_array_equal(a, b)
+    step_2, _ = load_model(os.path.join(workdir, "checkpoints", "2"))
+    assert any(not np.array_equal(a, b) for a, b in zip(variables(latest), variables(step_2)))
+
+
+def test_fresh_run_refuses_a_workdir_with_checkpoints(runs):
+    with pytest.raises(ConfigError, match="--resume"):
+        loop.train(tiny_config(runs["root"], runs["full_dir"]))

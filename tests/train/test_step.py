@@ -1,0 +1,76 @@
+"""The jitted train step: every parameter learns, the loss falls, one compilation, non-finite batches."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+from conftest import synthetic_batch, tiny_config
+
+from jaxdc.train.state import build_model, create_train_state
+from jaxdc.train.step import optimizer_and_step, step_inputs
+
+STEPS_PER_EPOCH = 4  # as the loop tests' dataset (8 frames, batch 2): the same compiled step is shared
+METRICS = {"loss", "sparse_mse", "photometric", "smoothness", "photometric_coverage", "pose_valid_fraction",
+           "grad_norm", "learning_rate", "finite", "skipped", "monitor_mae", "monitor_rmse"}
+
+
+@pytest.fixture(scope="module")
+def setup():
+    config = tiny_config("unused", "unused")
+    optimizer, train_step = optimizer_and_step(config.train, STEPS_PER_EPOCH, config.loss)
+    return config, optimizer, train_step
+
+
+def fresh_state(setup):
+    config, optimizer, _ = setup
+    return create_train_state(build_model(config), optimizer, config.seed)
+
+
+def host(tree):
+    """A host copy (the step donates its input state, so device arrays of old states are gone)."""
+    return jax.tree.map(np.array, jax.device_get(tree))
+
+
+def test_one_step_updates_every_parameter_and_reports_metrics(setup):
+    _, _, train_step = setup
+    state = fresh_state(setup)
+    before = host(state.params)
+    state, metrics = train_step(state, step_inputs(synthetic_batch()))
+    assert set(metrics) == METRICS
+    # Adam moves a parameter iff its gradient is nonzero: a leaf that did not move got no gradient.
+    paths = [jax.tree_util.keystr(path) for path, _ in jax.tree_util.tree_flatten_with_path(before)[0]]
+    after = jax.tree.leaves(host(state.params))
+    frozen = [path for path, a, b in zip(paths, jax.tree.leaves(before), after) if np.array_equal(a, b)]
+    assert frozen == [], f"parameters without gradient: {frozen}"
+    assert float(metrics["finite"]) == 1.0 and float(metrics["skipped"]) == 0.0 and int(state.step) == 1
+    np.testing.assert_allclose(metrics["learning_rate"], 1e-3, rtol=1e-6)
+    np.testing.assert_allclose(metrics["pose_valid_fraction"], 1.0)
+    assert 0.0 < float(metrics["photometric_coverage"]) <= 1.0 and float(metrics["grad_norm"]) > 0.0
+
+
+def test_steps_lower_the_loss_and_compile_once(setup):
+    _, _, train_step = setup
+    state, batch = fresh_state(setup), step_inputs(synthetic_batch(1))
+    losses = []
+    for _ in range(8):
+        state, metrics = train_step(state, batch)
+        losses.append(float(metrics["loss"]))
+    assert losses[-1] < 0.85 * losses[0], losses
+    assert train_step._cache_size() == 1  # eight steps (and the other tests' steps), one compilation
+
+
+def test_non_finite_batch_skips_the_update_and_is_counted(setup):
+    _, _, train_step = setup
+    state, _ = train_step(fresh_state(setup), step_inputs(synthetic_batch(2)))
+    before = host((state.params, state.opt_state))
+    poisoned = step_inputs(synthetic_batch(3))
+    poisoned["rgb"][0, 3, 4, 1] = np.nan
+    state, metrics = train_step(state, poisoned)
+    assert float(metrics["finite"]) == 0.0 and float(metrics["skipped"]) == 1.0
+    assert int(state.step) == 2 and int(state.skipped) == 1  # the batch counts as consumed
+    for a, b in zip(jax.tree.leaves(before), jax.tree.leaves(host((state.params, state.opt_state)))):
+        np.testing.assert_array_equal(a, b)  # parameters and Adam state untouched, bit for bit
+    state, metrics = train_step(state, step_inputs(synthetic_batch(4)))
+    assert float(metrics["finite"]) == 1.0 and int(state.skipped) == 1
+    assert np.all(np.isfinite(np.concatenate([np.ravel(x) for x in jax.tree.leaves(host(state.params))])))
