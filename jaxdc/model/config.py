@@ -7,16 +7,20 @@ import dataclasses
 
 @dataclasses.dataclass(frozen=True)
 class ModelConfig:
-    encoder_depth: int = 18  # ResNet-style encoder: 18 or 34 layers
+    encoder_depth: int = 18  # ResNet-style encoder: 18 or 34 layers (10: one block per stage, for CPU tests)
     base_width: int = 16  # channels of the first encoder stage (64 in the paper-sized configs)
     guidance_channels: int = 32  # C: channels of the guidance feature map fed to propagation
+    norm_groups: int = 8  # GroupNorm groups per layer (fewer when a layer's width is not divisible)
+    d0_log_range: float = 3.0  # D0 = reference * exp(r * tanh(o / r)): at most e^r times off the reference
     propagation_steps: int = 6  # T: propagation iterations; the depth after each is returned
     num_neighbours: int = 8  # k: neighbours per pixel, re-estimated every step
     window_radius: int = 3  # r: candidates are the (2r+1)^2 pixels around each pixel
     window_dilation: int = 1  # spacing of the candidate window in pixels
     mlp_hidden: int = 32  # hidden width of the psi (attention) and phi (feature) MLPs
+    mlp_layers: int = 3  # linear layers of psi and phi (the paper's "three-layer MLP"), >= 2
     attention: bool = True  # ablation: False -> uniform weights over self and neighbours
     perception_3d: bool = True  # ablation: False -> neighbours by 2-D image distance
-    replace_sparse: bool = True  # overwrite D0 and every step's depth with the sparse measurements
+    replace_sparse: bool = True  # re-insert the sparse measurements into every step's depth (d0 stays raw)
     scaffold: bool = False  # feed a classical interpolation of the sparse map and predict D0 as its correction
     remat: bool = False  # jax.checkpoint each propagation step (memory for 480x640 training)
+    propagation_row_blocks: int = 1  # edge work in row blocks (largest divisor of H <= this): edge memory / blocks

@@ -1,0 +1,236 @@
+"""3-D perceptual spatial propagation with attention weights (paper Eqs. 2-6).
+
+One step, for every pixel i with guidance feature x_i (C channels) and depth d_i:
+  1. back-project the current depth with K: p_i = backproject(d, K)_i (metres);
+  2. k nearest window candidates in 3-D (`topk_neighbours_3d`, re-estimated every step) -> N(i);
+  3. edge position e_ij = (p_j - p_i) * f / (d_i * R), f = (fx + fy) / 2, R = window_radius * window_dilation:
+     the 3-D offset in units of the window's half-width at the query's depth (a window neighbour on the
+     same fronto-parallel plane has |e| <= ~1.4; a depth jump of one window width gives e_z ~ 1), so it is
+     scale-free and O(1) for the MLPs; the self edge has e_ii = 0;
+  4. attention (Eq. 5): beta_ij = softmax over j in {i} u N(i) of psi(x_i || x_j || e_ij), psi an MLP with one
+     output; the self term is psi(x_i || x_i || 0); invalid neighbour slots get -inf logits;
+  5. feature update (Eq. 6): x_i <- beta_ii phi(x_i || 0 || 0) + sum_j beta_ij phi(x_i || x_j - x_i || e_ij),
+     phi an MLP with C outputs;
+  6. depth update (Eq. 2 with beta as the affinity): d_i <- beta_ii d_i + sum_j beta_ij d_j, then (optionally)
+     the sparse measurements are re-inserted.
+So position enters psi and phi only as the relative edge position e_ij (translation-invariant, absolute
+positions are never fed), concatenated after the two feature blocks. Weights of psi and phi are shared by
+all T steps (the step is an iteration of one operator, as in CSPN/NLSPN). With remat, each step is a
+`jax.checkpoint`: only the (x, d) carried between steps is stored for the backward pass.
+
+Ablations: attention=False -> beta uniform over self and the valid neighbours (psi is not built);
+perception_3d=False -> neighbours by image distance (`topk_neighbours_2d`, a fixed pattern) and the edge
+position is the image offset [du, dv, 0] / R instead of the 3-D one, so no 3-D information is used at all
+(the paper's "neighbour estimation confined to the 2-D image, without the 3-D coordinates").
+
+Efficient form (default): the first linear layer of psi and phi acts on a concatenation, so
+W [x_i; x_j; e] = W_a x_i + W_b x_j + W_e e: W_a x and W_b x are computed once per pixel (1x1 projections)
+and only W_b x is gathered (for phi, W [x_i; x_j - x_i; e] = (W_a - W_b) x_i + W_b x_j + W_e e). The last
+linear layer of phi commutes with the beta-weighted sum (the betas sum to 1), so it runs once per pixel
+after the sum instead of once per edge. The middle layers (mlp_layers > 2) run per edge at width mlp_hidden.
+`per_edge=True` runs the same maths literally (gather x_j, concatenate, full MLP per edge) as a reference.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from flax import nnx
+
+from jaxdc.geometry import DEPTH_EPS, backproject, gather_neighbours, pixel_grid, topk_neighbours_2d, \
+    topk_neighbours_3d
+from jaxdc.model.config import ModelConfig
+
+POSITION_DIMS = 3  # channels of the edge position e_ij
+
+
+class EdgeMLP(nnx.Module):
+    """MLP on edge inputs [x_i || y_ij || e_ij] (C + C + 3 channels): Linear, (ReLU, Linear) * (layers - 1)."""
+
+    def __init__(self, channels: int, hidden: int, out: int, layers: int, *, rngs: nnx.Rngs):
+        if layers < 2:
+            raise ValueError(f"ModelConfig.mlp_layers must be >= 2, got {layers}")
+        self.channels = channels
+        self.first = nnx.Linear(2 * channels + POSITION_DIMS, hidden, rngs=rngs)
+        self.middle = nnx.List([nnx.Linear(hidden, hidden, rngs=rngs) for _ in range(layers - 2)])
+        self.last = nnx.Linear(hidden, out, rngs=rngs)
+
+    def split_first(self) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """The first layer's kernel split by input block: (W_a (C, h), W_b (C, h), W_e (3, h))."""
+        kernel, c = self.first.kernel[...], self.channels
+        return kernel[:c], kernel[c:2 * c], kernel[2 * c:]
+
+    def hidden(self, first: jax.Array) -> jax.Array:
+        """Activations before the last layer, from the first layer's pre-activation."""
+        h = jax.nn.relu(first)
+        for layer in self.middle:
+            h = jax.nn.relu(layer(h))
+        return h
+
+    def __call__(self, inputs: jax.Array) -> jax.Array:
+        return self.last(self.hidden(self.first(inputs)))
+
+
+class Propagation(nnx.Module):
+    """T steps of 3-D perceptual attention propagation; see the module docstring for the exact maths."""
+
+    def __init__(self, config: ModelConfig, *, rngs: nnx.Rngs):
+        c, h = config.guidance_channels, config.mlp_hidden
+        self.steps = config.propagation_steps
+        self.k = config.num_neighbours
+        self.radius = config.window_radius
+        self.dilation = config.window_dilation
+        self.perception_3d = config.perception_3d
+        self.replace_sparse = config.replace_sparse
+        self.remat = config.remat
+        self.row_blocks = config.propagation_row_blocks
+        self.psi = EdgeMLP(c, h, 1, config.mlp_layers, rngs=rngs) if config.attention else None
+        self.phi = EdgeMLP(c, h, c, config.mlp_layers, rngs=rngs)
+
+    def __call__(self, guidance: jax.Array, depth: jax.Array, sparse: jax.Array, K: jax.Array,
+                 per_edge: bool = False) -> jax.Array:
+        """Runs all steps.
+
+        Args:
+          guidance: (N, H, W, C) float32 initial node features x^0.
+          depth: (N, H, W, 1) float32 initial depth D0 in metres (> 0).
+          sparse: (N, H, W, 1) float32 sparse measurements (0 = none), re-inserted when replace_sparse.
+          K: (N, 3, 3) intrinsics.
+          per_edge: use the literal per-edge reference form instead of the efficient one (same values).
+        Returns:
+          (T, N, H, W, 1) float32 depth after each step.
+        """
+        depth = self._insert_sparse(depth, sparse)
+        # One traced step body under lax.scan (compile time independent of T); the module is rebuilt from
+        # its state inside the body, which works both under nnx transforms and after nnx.split/merge.
+        graphdef, state = nnx.split(self)
+
+        def body(carry: tuple[jax.Array, jax.Array], _) -> tuple[tuple[jax.Array, jax.Array], jax.Array]:
+            x_new, d_new = nnx.merge(graphdef, state).step(*carry, sparse, K, per_edge)
+            return (x_new, d_new), d_new
+
+        if self.remat:
+            body = jax.checkpoint(body)
+        _, depths = jax.lax.scan(body, (guidance, depth), None, length=self.steps)
+        return depths
+
+    def _insert_sparse(self, depth: jax.Array, sparse: jax.Array) -> jax.Array:
+        return jnp.where(sparse > 0, sparse, depth) if self.replace_sparse else depth
+
+    def neighbours(self, depth: jax.Array, K: jax.Array
+                   ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+        """Neighbour slots of the current depth map and the inputs of the edge positions.
+
+        Returns (index, valid, positions, scale): index int32 and valid bool (N or 1, H, W, k) (batch 1 for
+        the fixed 2-D pattern), positions (N, H, W, 3) and scale (N, H, W, 1) or (1, 1, 1, 1) such that
+        e_ij = (positions_j - positions_i) * scale_i (see the module docstring).
+        """
+        n, height, width, _ = depth.shape
+        extent = float(self.radius * self.dilation)
+        if self.perception_3d:
+            points = backproject(depth, K)
+            nbrs = topk_neighbours_3d(points, depth > 0, self.k, self.radius, self.dilation)
+            focal = 0.5 * (K[:, 0, 0] + K[:, 1, 1])
+            scale = focal[:, None, None, None] / (jnp.maximum(depth, DEPTH_EPS) * extent)
+            return nbrs.index, nbrs.valid, points, scale
+        nbrs = topk_neighbours_2d(height, width, self.k, self.radius, self.dilation)
+        grid = jnp.concatenate([pixel_grid(height, width), jnp.zeros((height, width, 1))], axis=-1)
+        positions = jnp.broadcast_to(grid, (n, height, width, POSITION_DIMS))
+        return nbrs.index, nbrs.valid, positions, jnp.full((1, 1, 1, 1), 1.0 / extent)
+
+    def _weights(self, logits: jax.Array | None, valid: jax.Array) -> jax.Array:
+        """beta (N, H, W, 1 + k) over [self, neighbours]: softmax of logits, or uniform when attention is off."""
+        mask = jnp.concatenate([jnp.ones(valid.shape[:-1] + (1,), bool), valid], axis=-1)
+        if logits is None:
+            return mask / jnp.sum(mask, axis=-1, keepdims=True)
+        return jax.nn.softmax(jnp.where(mask, logits, -jnp.inf), axis=-1)
+
+    def step(self, x: jax.Array, depth: jax.Array, sparse: jax.Array, K: jax.Array, per_edge: bool = False
+             ) -> tuple[jax.Array, jax.Array]:
+        """One propagation step: (x (N,H,W,C), depth (N,H,W,1)) -> (x', depth')."""
+        index, valid, positions, scale = self.neighbours(depth, K)
+        index = jnp.broadcast_to(index, depth.shape[:3] + (self.k,))
+        valid = jnp.broadcast_to(valid, index.shape)
+        scale = jnp.broadcast_to(scale, depth.shape)
+        run = self._step_per_edge if per_edge else self._step_efficient
+        x_new, d_new = run(x, depth, index, valid, positions, scale)
+        return x_new, self._insert_sparse(d_new, sparse)
+
+    @staticmethod
+    def _mix_depth(beta: jax.Array, d_i: jax.Array, d_j: jax.Array) -> jax.Array:
+        """Depth update beta_ii d_i + sum_j beta_ij d_j: beta (..., 1 + k), d_i (..., 1), d_j (..., k, 1)."""
+        return beta[..., 0:1] * d_i + jnp.sum(beta[..., 1:, None] * d_j, axis=-2)
+
+    def _step_per_edge(self, x, depth, index, valid, positions, scale):
+        """Reference form: gather x_j, concatenate the edge inputs, run psi and phi on every edge."""
+        c = x.shape[-1]
+        gathered = gather_neighbours(jnp.concatenate([x, depth, positions], axis=-1), index)
+        x_j, d_j, p_j = gathered[..., :c], gathered[..., c:c + 1], gathered[..., c + 1:]
+        e = (p_j - positions[..., None, :]) * scale[..., None, :]
+        x_i = jnp.broadcast_to(x[..., None, :], x_j.shape)
+        zeros_x, zeros_e = jnp.zeros_like(x), jnp.zeros_like(positions)
+        logits = None
+        if self.psi is not None:
+            self_logit = self.psi(jnp.concatenate([x, x, zeros_e], axis=-1))
+            edge_logit = self.psi(jnp.concatenate([x_i, x_j, e], axis=-1))[..., 0]
+            logits = jnp.concatenate([self_logit, edge_logit], axis=-1)
+        beta = self._weights(logits, valid)
+        phi_self = self.phi(jnp.concatenate([x, zeros_x, zeros_e], axis=-1))
+        phi_edge = self.phi(jnp.concatenate([x_i, x_j - x_i, e], axis=-1))
+        x_new = beta[..., 0:1] * phi_self + jnp.sum(beta[..., 1:, None] * phi_edge, axis=-2)
+        return x_new, self._mix_depth(beta, depth, d_j)
+
+    def _step_efficient(self, x, depth, index, valid, positions, scale):
+        """Split first layers into per-pixel projections, gather those; last phi layer after the sum.
+
+        The per-edge part runs in `row_blocks` blocks of image rows (lax.map, each block a jax.checkpoint),
+        so the (N, H, W, k, hidden) edge tensors exist for one block at a time.
+        """
+        phi_a, phi_b, phi_e = self.phi.split_first()
+        psi_e = None
+        # Per-pixel projections: `own` are the x_i parts; `table` holds what a pixel contributes as a
+        # neighbour (the W_b x_j parts, its depth and position) and is gathered per edge.
+        own = [x @ (phi_a - phi_b) + self.phi.first.bias[...]]
+        table = [x @ phi_b]
+        if self.psi is not None:
+            psi_a, psi_b, psi_e = self.psi.split_first()
+            own.append(x @ psi_a + self.psi.first.bias[...])
+            table.append(x @ psi_b)
+        h = phi_a.shape[-1]
+        table = jnp.concatenate(table + [depth, positions], axis=-1)  # (N, H, W, G)
+        flat_table = table.reshape(table.shape[0], -1, table.shape[-1])
+
+        def block(rows):
+            index, valid, positions, scale, depth, own, table_i = rows
+            n = index.shape[0]
+            gathered = jnp.take_along_axis(flat_table, index.reshape(n, -1, 1), axis=1)
+            gathered = gathered.reshape(index.shape + (flat_table.shape[-1],))
+            d_j = gathered[..., -1 - POSITION_DIMS:-POSITION_DIMS]
+            e = (gathered[..., -POSITION_DIMS:] - positions[..., None, :]) * scale[..., None, :]
+            own_phi, own_psi = own[..., :h], own[..., h:]
+            logits = None
+            if self.psi is not None:
+                self_first = own_psi + table_i[..., h:2 * h]  # psi(x_i || x_i || 0)
+                edge_first = own_psi[..., None, :] + gathered[..., h:2 * h] + e @ psi_e
+                self_logit = self.psi.last(self.psi.hidden(self_first))
+                edge_logit = self.psi.last(self.psi.hidden(edge_first))[..., 0]
+                logits = jnp.concatenate([self_logit, edge_logit], axis=-1)
+            beta = self._weights(logits, valid)
+            self_hidden = self.phi.hidden(own_phi + table_i[..., :h])  # phi(x_i || 0 || 0) = (W_a - W_b + W_b) x_i
+            edge_hidden = self.phi.hidden(own_phi[..., None, :] + gathered[..., :h] + e @ phi_e)
+            pooled = beta[..., 0:1] * self_hidden + jnp.sum(beta[..., 1:, None] * edge_hidden, axis=-2)
+            return self.phi.last(pooled), self._mix_depth(beta, depth, d_j)
+
+        rows = (index, valid, positions, scale, depth, jnp.concatenate(own, axis=-1), table)
+        blocks = _row_blocks(depth.shape[1], self.row_blocks)
+        if blocks == 1:
+            return block(rows)
+        split = lambda a: jnp.swapaxes(a.reshape(a.shape[:1] + (blocks, -1) + a.shape[2:]), 0, 1)  # noqa: E731
+        merge = lambda a: jnp.swapaxes(a, 0, 1).reshape(a.shape[1:2] + (-1,) + a.shape[3:])  # noqa: E731
+        outputs = jax.lax.map(jax.checkpoint(block), tuple(split(a) for a in rows))
+        return tuple(merge(a) for a in outputs)
+
+
+def _row_blocks(height: int, wanted: int) -> int:
+    """Largest divisor of height that is <= wanted (blocks must have equal static sizes)."""
+    return max(b for b in range(1, min(wanted, height) + 1) if height % b == 0)

@@ -1,0 +1,101 @@
+"""The whole network under jit via nnx.split/merge (the train step's pattern): shapes, gradients, one compile."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from flax import nnx
+
+from jaxdc.errors import InputDataError
+from jaxdc.model import DepthCompletionNet, ModelConfig, scaffold_depth
+from jaxdc.model.encoder_decoder import BasicBlock
+
+# 24 x 40 is not a multiple of 16: the encoder-decoder's padding path is exercised too.
+N, H, W, T = 2, 24, 40, 2
+CONFIG = ModelConfig(encoder_depth=10, base_width=8, guidance_channels=8, mlp_hidden=8, propagation_steps=T,
+                     scaffold=True)
+
+
+def _batch(seed: int):
+    rng = np.random.default_rng(seed)
+    rgb = rng.uniform(size=(N, H, W, 3)).astype(np.float32)
+    gt = rng.uniform(1.0, 4.0, size=(N, H, W, 1)).astype(np.float32)
+    sparse = np.where(rng.random((N, H, W, 1)) < 0.06, gt, 0.0).astype(np.float32)
+    K = np.tile(np.array([[30.0, 0, 19.5], [0, 30.0, 11.5], [0, 0, 1]], np.float32), (N, 1, 1))
+    return {"rgb": rgb, "sparse": sparse, "K": K, "gt": gt}
+
+
+@pytest.fixture(scope="module")
+def run():
+    """A jitted (params, batch) -> (loss, outputs, grads), built like the train step; counts its traces."""
+    model = DepthCompletionNet(CONFIG, rngs=nnx.Rngs(0))
+    graphdef, params = nnx.split(model)
+    traces = []
+
+    @jax.jit
+    def step(params, batch):
+        traces.append(1)
+
+        def loss_fn(params):
+            out = nnx.merge(graphdef, params)(batch["rgb"], batch["sparse"], batch["K"])
+            loss = jnp.mean((out["depths"] - batch["gt"]) ** 2) + jnp.mean((out["d0"] - batch["gt"]) ** 2)
+            return loss, out
+
+        (loss, out), grads = jax.value_and_grad(loss_fn, has_aux=True)(params)
+        return loss, out, grads
+
+    results = [step(params, _batch(seed)) for seed in (0, 1)]
+    return {"results": results, "traces": traces, "params": params}
+
+
+def test_shapes_and_dtypes(run):
+    loss, out, _ = run["results"][0]
+    assert out["d0"].shape == (N, H, W, 1) and out["d0"].dtype == jnp.float32
+    assert out["depths"].shape == (T, N, H, W, 1) and out["depths"].dtype == jnp.float32
+    assert out["guidance"].shape == (N, H, W, CONFIG.guidance_channels)
+    assert np.isfinite(float(loss)) and all(np.isfinite(np.asarray(v)).all() for v in out.values())
+    assert float(out["d0"].min()) > 0 and float(out["depths"].min()) > 0
+
+
+def test_initial_depth_starts_at_the_scaffold(run):
+    # The D0 head is zero-initialised, so before training D0 equals its reference (here the scaffold).
+    _, out, _ = run["results"][0]
+    np.testing.assert_allclose(np.asarray(out["d0"]), np.asarray(scaffold_depth(jnp.asarray(_batch(0)["sparse"]))),
+                               rtol=2e-4)  # jit vs eager float32 rounding
+
+
+def test_gradients_reach_every_parameter(run):
+    _, _, grads = run["results"][0]
+    flat = nnx.to_flat_state(nnx.state(grads, nnx.Param))
+    assert len(flat) > 50
+    dead = [path for path, leaf in flat if not np.any(np.asarray(leaf[...]) != 0)]
+    assert not dead, f"parameters without gradient: {dead}"
+
+
+def test_jitted_forward_compiles_once(run):
+    assert len(run["traces"]) == 1  # two calls with new values, same shapes
+
+
+@pytest.mark.parametrize("shapes,name", [
+    (((N, H, W, 4), (N, H, W, 1), (N, 3, 3)), "rgb"),
+    (((N, H, W), (N, H, W, 1), (N, 3, 3)), "rgb"),
+    (((N, H, W, 3), (N, H, W + 1, 1), (N, 3, 3)), "sparse"),
+    (((N, H, W, 3), (N, H, W, 1), (3, 3)), "K"),
+])
+def test_bad_input_shapes_raise(shapes, name):
+    model = DepthCompletionNet(CONFIG, rngs=nnx.Rngs(0))
+    with pytest.raises(InputDataError, match=rf"^{name}: expected shape"):
+        model(*(jnp.zeros(s) for s in shapes))
+
+
+def test_encoder_variants():
+    count = lambda m: sum(isinstance(node, BasicBlock) for _, node in nnx.iter_graph(m))  # noqa: E731
+    assert count(DepthCompletionNet(dataclasses.replace(CONFIG, encoder_depth=34), rngs=nnx.Rngs(0))) == 16
+    assert count(DepthCompletionNet(dataclasses.replace(CONFIG, encoder_depth=18), rngs=nnx.Rngs(0))) == 8
+    assert count(DepthCompletionNet(CONFIG, rngs=nnx.Rngs(0))) == 4
+    with pytest.raises(ValueError, match="encoder_depth"):
+        DepthCompletionNet(dataclasses.replace(CONFIG, encoder_depth=50), rngs=nnx.Rngs(0))
