@@ -1,4 +1,4 @@
-"""Config of evaluation: protocol and deterministic test-time sparse sampling."""
+"""Config of evaluation: protocol, deterministic test-time sparse sampling and the ablation study."""
 
 from __future__ import annotations
 
@@ -11,3 +11,4 @@ class EvalConfig:
     split: str = "test"  # dataset split evaluated
     sparsity: tuple[int, ...] = (500,)  # sparse points per image at test time (one table row each)
     seed: int = 1234  # per-image test draws are seeded from (seed, image index): reproducible tables
+    ablation_sparsity: tuple[int, ...] = (200, 500, 800)  # `jaxdc ablate`: train (= test) points per variant

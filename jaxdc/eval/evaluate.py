@@ -1,0 +1,233 @@
+"""`jaxdc eval`: trained networks, their initial depth D0 and the classical baselines on one test split.
+
+For each test sparsity every method sees the same batches from `jaxdc.data.pipeline.make_eval_batches`
+(built from the first checkpoint's config), whose sparse draws are seeded per image
+(`EvalConfig.seed`, image index) or fixed by the dataset's files, so two evaluations give identical
+numbers. The network runs jitted with one fixed batch shape (`data.eval_batch_size`): the pipeline
+pads the last batch with rows of index -1, which are not scored.
+
+Rows of every table: the classical baselines (nearest, linear, morphological, and the scaffold
+interpolation the network is fed when `model.scaffold` is on), then for each checkpoint its D0 (the encoder-decoder's depth before propagation) and its final prediction.
+Output: `<out>/results.json` (every number, plus the tables as records) and `<out>/tables.md`:
+one comparison table (paper Table 1/2) per sparsity; with several checkpoints an ablation table
+(Table 3/4) per sparsity; with several sparsities a sparsity table (Table 5/6).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import os
+from typing import Any, Callable, Iterable
+
+import jax
+import numpy as np
+from flax import nnx
+
+from jaxdc.config import Config, config_to_dict
+from jaxdc.errors import InputDataError
+from jaxdc.eval.baselines import BASELINE_LABELS, BASELINES
+from jaxdc.eval.metrics import MetricAccumulator, Protocol, get_protocol
+from jaxdc.eval.tables import Table, ablation_table, comparison_table, sparsity_table, tables_markdown
+from jaxdc.model import scaffold_depth
+
+D0_SUFFIX = " D0 (no propagation)"
+
+
+@dataclasses.dataclass
+class Network:
+    """A trained network under evaluation: a row label, its config and the model."""
+
+    label: str
+    config: Config
+    model: nnx.Module
+    checkpoint: str | None = None
+
+    @functools.cached_property
+    def forward(self) -> Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+        """`make_forward(model)` of this network, split once and reused by every evaluation."""
+        return make_forward(self.model)
+
+    def flags(self) -> dict[str, bool]:
+        """The ablation switches of paper Table 3 for this network."""
+        loss = self.config.loss
+        return {"attention": self.config.model.attention, "perception_3d": self.config.model.perception_3d,
+                # gamma_1 = 0 switches the photometric (geometry consistency) term off as well
+                "geometry_consistency": loss.geometry_consistency and loss.gamma_photometric > 0}
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _forward(graphdef, state, rgb, sparse, K):
+    # Module-level and keyed on the (hashable) graphdef: every model of one architecture shares the
+    # compiled function for a given input shape (e.g. `jaxdc eval` after training, `complete`).
+    outputs = nnx.merge(graphdef, state)(rgb, sparse, K)
+    return outputs["d0"], outputs["depths"][-1]
+
+
+def make_forward(model: nnx.Module) -> Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """Jitted inference: (rgb (B,H,W,3), sparse (B,H,W,1), K (B,3,3)) -> (d0, final) numpy (B,H,W,1) metres."""
+    graphdef, state = nnx.split(model)
+
+    def run(rgb, sparse, K):
+        d0, final = _forward(graphdef, state, rgb, sparse, K)
+        return np.asarray(d0), np.asarray(final)
+
+    return run
+
+
+SCAFFOLD_LABEL = "Scaffold (the network's input interpolation)"
+
+
+@jax.jit
+def _scaffold(sparse):
+    return scaffold_depth(sparse)
+
+
+def scaffold_fill(sparse, rgb=None) -> np.ndarray:
+    """The model's own classical interpolation (`jaxdc.model.scaffold_depth`) as a baseline: (H,W) -> (H,W) m."""
+    return np.asarray(_scaffold(np.asarray(sparse, np.float32)[None, ..., None]))[0, ..., 0]
+
+
+def classical_rows(networks: list[Network]) -> dict[str, Callable]:
+    """Row label -> fill function of the classical methods: nearest, linear, morphological, and the
+    scaffold when a network uses one (so a reader sees what the network adds on top of its input)."""
+    rows = {BASELINE_LABELS[name]: fill for name, fill in BASELINES.items()}
+    if any(net.config.model.scaffold for net in networks):
+        rows[SCAFFOLD_LABEL] = scaffold_fill
+    return rows
+
+
+def evaluate_batches(batches: Iterable[dict[str, np.ndarray]], networks: list[Network], protocol: Protocol,
+                     baselines: dict[str, Callable] | None = None) -> dict[str, MetricAccumulator]:
+    """Scores every method on every batch.
+
+    Args:
+      batches: dicts with rgb (B,H,W,3), sparse (B,H,W,1), gt (B,H,W,1) metres, K (B,3,3), index (B,)
+        (-1 marks padding rows at the end of the last batch), as `make_eval_batches` gives.
+      networks: the trained networks (each gives a D0 row and a final row).
+      protocol: valid range and units.
+      baselines: row label -> fill function (sparse (H,W), rgb) -> (H,W); default: `classical_rows(networks)`.
+    Returns:
+      {row label: accumulator}, in table order: baselines, then per network D0 and final.
+    """
+    baselines = classical_rows(networks) if baselines is None else baselines
+    scores = {label: MetricAccumulator(protocol) for label in baselines}
+    for net in networks:
+        scores[net.label + D0_SUFFIX] = MetricAccumulator(protocol)
+        scores[net.label] = MetricAccumulator(protocol)
+    for batch in batches:
+        # Padded rows (index -1) only fill the last batch up to the fixed jit shape: not scored.
+        n = int(np.sum(np.asarray(batch["index"]) >= 0))
+        for label, fill in baselines.items():
+            for i in range(n):
+                scores[label].add(fill(batch["sparse"][i, ..., 0], batch["rgb"][i]), batch["gt"][i])
+        for net in networks:
+            d0, final = net.forward(batch["rgb"], batch["sparse"], batch["K"])
+            scores[net.label + D0_SUFFIX].add_batch(d0[:n], batch["gt"][:n])
+            scores[net.label].add_batch(final[:n], batch["gt"][:n])
+    return scores
+
+
+def evaluate_networks(networks: list[Network], data: str, protocol: str | None = None,
+                      sparsity: tuple[int, ...] | None = None, split: str | None = None) -> dict[str, Any]:
+    """Evaluates networks and baselines on `data` at each sparsity; returns the results record.
+
+    protocol, sparsity and split default to the first network's `config.eval`.
+    The record (JSON-ready) holds the settings, one entry per (sparsity, method) with its metrics
+    and image count, and the tables.
+    """
+    if not networks:
+        raise InputDataError("checkpoints", "nothing to evaluate: no checkpoint given")
+    from jaxdc.data.pipeline import make_eval_batches
+
+    first = networks[0].config
+    protocol_ = get_protocol(protocol or first.eval.protocol)
+    sparsities = tuple(sparsity or first.eval.sparsity)
+    split = split or first.eval.split
+    entries = []
+    for points in sparsities:
+        batches = make_eval_batches(first, data, split, points)
+        for label, acc in evaluate_batches(batches, networks, protocol_).items():
+            net = next((n for n in networks if label in (n.label, n.label + D0_SUFFIX)), None)
+            entries.append({
+                "method": label, "sparsity": points, "num_images": acc.count, "skipped_images": acc.skipped,
+                "kind": "classical" if net is None else ("d0" if label.endswith(D0_SUFFIX) else "network"),
+                "type": "classical" if net is None else "U",
+                "checkpoint": None if net is None else net.checkpoint,
+                "flags": None if net is None else net.flags(),
+                "metrics": acc.mean(),
+            })
+    record = {
+        "data": os.fspath(data), "split": split, "protocol": dataclasses.asdict(protocol_),
+        "sparsities": list(sparsities),
+        "networks": [{"label": n.label, "checkpoint": n.checkpoint, "flags": n.flags(),
+                      "config": config_to_dict(n.config)} for n in networks],
+        "results": entries,
+    }
+    record["tables"] = [t.to_dict() for t in build_tables(record)]
+    return record
+
+
+def build_tables(record: dict[str, Any], dataset: str | None = None) -> list[Table]:
+    """The paper-style tables of a results record (see the module docstring for which)."""
+    protocol = Protocol(**record["protocol"])
+    dataset = dataset or f"{os.path.basename(os.path.normpath(record['data']))} ({record['split']} split)"
+    entries = record["results"]
+    sparsities = record["sparsities"]
+    num_images = max(e["num_images"] for e in entries)
+    tables = []
+    for points in sparsities:
+        rows = [e for e in entries if e["sparsity"] == points]
+        tables.append(comparison_table(rows, protocol, num_images, points, dataset))
+    if len(record["networks"]) > 1:
+        for points in sparsities:
+            rows = [dict(e, **(e["flags"] or {})) for e in entries
+                    if e["sparsity"] == points and e["kind"] != "d0"]
+            tables.append(ablation_table(rows, protocol, num_images, points, dataset))
+    if len(sparsities) > 1:
+        tables.append(sparsity_table(entries, protocol, num_images, dataset))
+    return tables
+
+
+def write_results(record: dict[str, Any], out: str | os.PathLike, heading: str = "Evaluation") -> tuple[str, str]:
+    """Writes `<out>/results.json` and `<out>/tables.md`; returns both paths."""
+    os.makedirs(out, exist_ok=True)
+    json_path = os.path.join(out, "results.json")
+    md_path = os.path.join(out, "tables.md")
+    with open(json_path, "w") as f:
+        json.dump(record, f, indent=2, sort_keys=True)
+    with open(md_path, "w") as f:
+        f.write(tables_markdown(build_tables(record), heading=heading))
+    return json_path, md_path
+
+
+def _labels(paths: list[str], configs: list[Config]) -> list[str]:
+    """Row labels: "Ours" for one checkpoint; else the config names, or the folder names if those repeat."""
+    if len(paths) == 1:
+        return ["Ours"]
+    names = [c.name for c in configs]
+    if len(set(names)) == len(names):
+        return names
+    return [os.path.basename(os.path.normpath(p)) for p in paths]
+
+
+def load_networks(checkpoints: list[str]) -> list[Network]:
+    """Loads each checkpoint with `jaxdc.train.load_model`."""
+    from jaxdc.train.checkpoint import load_model
+
+    loaded = [load_model(path) for path in checkpoints]
+    labels = _labels(list(checkpoints), [config for _, config in loaded])
+    return [Network(label, config, model, os.fspath(path))
+            for label, (model, config), path in zip(labels, loaded, checkpoints)]
+
+
+def run_eval_command(checkpoints: list[str], data: str, protocol: str | None = None,
+                     sparsity: tuple[int, ...] | None = None, out: str = "eval") -> int:
+    """The `jaxdc eval` command: evaluate, write results.json + tables.md, print the tables."""
+    record = evaluate_networks(load_networks(checkpoints), data, protocol, sparsity)
+    json_path, md_path = write_results(record, out)
+    with open(md_path) as f:
+        print(f.read())
+    print(f"results: {json_path}\ntables: {md_path}")
+    return 0

@@ -1,0 +1,81 @@
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+from flax import nnx
+
+from jaxdc.config import Config
+from jaxdc.eval.evaluate import D0_SUFFIX, SCAFFOLD_LABEL, Network, build_tables, classical_rows, evaluate_batches
+from jaxdc.eval.metrics import get_protocol
+
+
+class MeanDepthNet(nnx.Module):
+    """Test double of DepthCompletionNet: final = mean sparse depth of the image, d0 = final + offset."""
+
+    def __init__(self, offset: float):
+        self.offset = nnx.Param(jnp.asarray(offset, jnp.float32))
+
+    def __call__(self, rgb, sparse, K):
+        count = jnp.maximum((sparse > 0).sum(axis=(1, 2, 3), keepdims=True), 1)
+        final = jnp.broadcast_to(sparse.sum(axis=(1, 2, 3), keepdims=True) / count, sparse.shape)
+        return {"d0": final + self.offset[...], "depths": jnp.stack([final, final]), "guidance": rgb}
+
+
+def _batches(num_images, batch_size=2, height=8, width=16):
+    """Constant-depth scenes in fixed-size batches; the last one padded with index -1 like the pipeline's."""
+    rng = np.random.default_rng(0)
+    for start in range(0, num_images, batch_size):
+        index = np.arange(start, start + batch_size)
+        index[index >= num_images] = -1
+        depth = rng.uniform(1.0, 4.0, size=(batch_size, 1, 1, 1)).astype(np.float32)
+        gt = np.broadcast_to(depth, (batch_size, height, width, 1)).copy()
+        gt[index < 0] = 9.0  # in range: a padding row would be counted (and ruin the scores) if scored
+        sparse = np.zeros_like(gt)
+        sparse[:, ::3, ::4] = gt[:, ::3, ::4]
+        yield {"rgb": rng.uniform(size=(batch_size, height, width, 3)).astype(np.float32), "sparse": sparse,
+               "gt": gt, "K": np.tile(np.eye(3, dtype=np.float32), (batch_size, 1, 1)), "index": index}
+
+
+def test_every_method_scores_every_image_including_a_short_last_batch():
+    net = Network("Ours", Config(), MeanDepthNet(0.5))
+    scores = evaluate_batches(_batches(5), [net], get_protocol("synthetic"))
+    assert list(scores) == ["Nearest fill", "Linear interpolation", "Morphological fill (Ku et al.)",
+                            "Ours" + D0_SUFFIX, "Ours"]
+    for label, acc in scores.items():
+        assert acc.count == 5, label  # the padding row of the last batch is not scored
+    # Constant scenes: the baselines and the final depth are exact, D0 is 0.5 m off everywhere.
+    for label in ("Nearest fill", "Linear interpolation", "Morphological fill (Ku et al.)", "Ours"):
+        np.testing.assert_allclose(scores[label].mean()["rmse"], 0.0, atol=1e-5, err_msg=label)
+    np.testing.assert_allclose(scores["Ours" + D0_SUFFIX].mean()["mae"], 0.5, rtol=1e-5)
+
+
+def test_scaffold_row_only_for_networks_fed_a_scaffold():
+    plain = Network("a", Config(), MeanDepthNet(0.0))
+    config = Config()
+    fed = Network("b", dataclasses.replace(config, model=dataclasses.replace(config.model, scaffold=True)),
+                  MeanDepthNet(0.0))
+    assert SCAFFOLD_LABEL not in classical_rows([plain])
+    fill = classical_rows([plain, fed])[SCAFFOLD_LABEL]
+    sparse = np.zeros((16, 16), np.float32)
+    sparse[::5, ::4] = 2.5
+    np.testing.assert_allclose(fill(sparse), 2.5, rtol=1e-5)  # constant samples -> constant map
+
+
+def test_tables_of_a_record():
+    protocol = get_protocol("synthetic")
+    metrics = {name: 0.1 for name in ("mae", "rmse", "imae", "irmse", "absrel", "delta1", "delta2", "delta3")}
+    flags = {"attention": True, "perception_3d": False, "geometry_consistency": True}
+
+    def entry(method, sparsity, kind):
+        return {"method": method, "sparsity": sparsity, "kind": kind, "type": "U", "num_images": 3,
+                "flags": None if kind == "classical" else flags, "metrics": metrics}
+
+    record = {"data": "/x/synthetic", "split": "test", "protocol": protocol.__dict__, "sparsities": [200, 500],
+              "networks": [{"label": "a"}, {"label": "b"}],
+              "results": [entry(m, s, k) for s in (200, 500)
+                          for m, k in (("Nearest fill", "classical"), ("a D0", "d0"), ("a", "network"), ("b", "network"))]}
+    tables = build_tables(record)
+    assert [t.kind for t in tables] == ["comparison", "comparison", "ablation", "ablation", "sparsity"]
+    assert [keys[0] for keys, _ in tables[2].rows] == ["Nearest fill", "a", "b"]  # no D0 rows in ablations
+    assert tables[2].rows[1][0][1:] == ("✓", "", "✓")
+    assert len(tables[4].rows) == 8 and "3 test images" in tables[0].caption

@@ -1,0 +1,82 @@
+"""End to end: the smoke demo (render -> poses -> train -> evaluate -> report), then `jaxdc eval` and
+`jaxdc complete` on what it produced. One demo run is shared by the tests of this module."""
+
+import json
+import math
+import os
+
+import cv2
+import numpy as np
+import pytest
+
+from jaxdc.cli import main
+from jaxdc.errors import InputDataError
+from jaxdc.eval.complete import complete_command
+from jaxdc.eval.demo import run_demo
+from jaxdc.eval.pointcloud import read_ply
+
+ROWS = ("| Nearest fill |", "| Linear interpolation |", "| Morphological fill (Ku et al.) |",
+        "| Scaffold (the network's input interpolation) |", "| Ours D0 (no propagation) |", "| Ours |")
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    report = run_demo(str(out), smoke=True)
+    return out, report
+
+
+def test_report_has_the_tables_pose_qc_and_figures(demo):
+    out, report = demo
+    assert report == str(out / "REPORT.md")
+    text = open(report).read()
+    for row in ROWS:
+        assert sum(line.startswith(row) for line in text.splitlines()) == 1, row
+    assert "## Pose stage" in text and "pairs " in text
+    assert "test images" in text and "protocol `synthetic`" in text
+    for figure in ("qualitative.png", "training_curves.png"):
+        assert f"]({figure})" in text and cv2.imread(str(out / figure)) is not None
+    record = json.loads((out / "eval" / "results.json").read_text())
+    assert len(record["results"]) == len(ROWS)
+    for entry in record["results"]:
+        assert entry["num_images"] == 6  # the held-out scene's 6 frames
+        assert all(math.isfinite(v) for v in entry["metrics"].values()), entry
+
+
+def test_eval_command_reproduces_the_demo_numbers(demo, tmp_path):
+    out, _ = demo
+    code = main(["eval", "--checkpoint", str(out / "run"), "--data", str(out / "synthetic"), "--out", str(tmp_path)])
+    assert code == 0
+    again = json.loads((tmp_path / "results.json").read_text())["results"]
+    first = json.loads((out / "eval" / "results.json").read_text())["results"]
+    # Fixed sparse maps and a deterministic network: identical numbers, not merely close ones.
+    assert [(e["method"], e["metrics"]) for e in again] == [(e["method"], e["metrics"]) for e in first]
+    assert (tmp_path / "tables.md").read_text().count("| Ours |") == 1
+
+
+def test_complete_writes_depth_png_colour_map_and_point_cloud(demo, tmp_path, capsys):
+    out, _ = demo
+    frame = out / "synthetic" / "data" / "scene_001"
+    rgb, sparse = frame / "image" / "000000.png", frame / "sparse_depth" / "000000.png"
+    assert complete_command(str(rgb), str(sparse), str(frame / "K.txt"), str(out / "run"), str(tmp_path)) == 0
+    depth = cv2.imread(str(tmp_path / "depth.png"), cv2.IMREAD_UNCHANGED)
+    gt = cv2.imread(str(frame / "ground_truth" / "000000.png"), cv2.IMREAD_UNCHANGED)
+    assert depth.dtype == np.uint16 and depth.shape == gt.shape
+    valid = gt > 0
+    # metres x 256 like the input: the prediction is within a factor 2 of the truth almost everywhere.
+    assert np.mean(np.abs(np.log(np.maximum(depth[valid], 1) / gt[valid])) < math.log(2)) > 0.9
+    assert cv2.imread(str(tmp_path / "depth_colour.png")).shape == gt.shape + (3,)
+    points, colours = read_ply(tmp_path / "cloud.ply")
+    assert points.shape == (gt.size, 3) and colours.shape == (gt.size, 3)
+    np.testing.assert_allclose(points[:, 2], depth.ravel() / 256.0, atol=1 / 256)  # z is the depth
+    assert str(tmp_path / "cloud.ply") in capsys.readouterr().out
+
+    wrong = tmp_path / "small.png"
+    cv2.imwrite(str(wrong), np.zeros((8, 8), np.uint16))
+    with pytest.raises(InputDataError, match="must match"):
+        complete_command(str(rgb), str(wrong), str(frame / "K.txt"), str(out / "run"), str(tmp_path))
+    with pytest.raises(SystemExit) as exit_info:  # an 8-bit RGB image given as the sparse depth
+        main(["complete", "--rgb", str(rgb), "--sparse", str(rgb), "--K", str(frame / "K.txt"),
+              "--checkpoint", str(out / "run"), "--out", str(tmp_path)])
+    assert exit_info.value.code == 1
+    assert "16-bit" in capsys.readouterr().err
