@@ -1,0 +1,195 @@
+"""Propagation throughput: JAX (efficient form) vs the per-edge PyTorch reference, side by side in one run.
+
+    python benchmarks/bench_propagation.py [--out benchmarks/results] [--quick] [--impls jax,torch]
+        [--sweep-size 60x80] [--no-sweeps] [--no-breakdown] [--mem-budget-mb 8000]
+
+Cases (batch 1; k = 8, C = 32, T = 6 unless a sweep changes one of them):
+  sizes : 120x160, 228x304 (NYU crop), 480x640; forward and forward+backward; both implementations;
+  sweeps: k in {4, 8, 16}, C in {16, 32, 64}, T in {2, 6, 12} at --sweep-size (default 60x80, to keep the
+          run short on 2 cores: per-pixel costs are what the sweeps show), forward+backward;
+  parts : one step at 228x304 split into neighbour search, gathers and the rest (MLPs, softmax, sums).
+Every case runs in its own process (see jaxdc.bench). A case whose peak memory, extrapolated linearly in
+pixels from the 120x160 row of the same implementation and mode, exceeds --mem-budget-mb is skipped and
+says so (the per-edge torch backward at 480x640 needs tens of GB); JAX forward+backward at 480x640 runs
+with per-step rematerialisation (ModelConfig.remat), the switch the model provides for that size.
+Repeats: 3 timed calls after a warm-up call at 120x160, 2 at 228x304, 1 without warm-up at 480x640, 2 after
+a warm-up in the sweeps (--quick: sizes 120x160 and 228x304 only, no sweeps).
+
+Writes propagation.json (everything measured) and propagation.md (tables) to --out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+from jaxdc import bench
+
+SIZES = ((120, 160), (228, 304), (480, 640))
+REPEATS = {(120, 160): 3, (228, 304): 2, (480, 640): 1}  # timed calls per size
+WARMUP = {(120, 160): 1, (228, 304): 1, (480, 640): 0}  # untimed calls first (a 480x640 call takes minutes)
+SWEEPS = {"k": (4, 8, 16), "channels": (16, 32, 64), "steps": (2, 6, 12)}
+
+
+def _log(message: str) -> None:
+    print(f"[{time.strftime('%H:%M:%S')}] {message}", file=sys.stderr, flush=True)
+
+
+def _modes_within_budget(case: dict, reference: dict, budget_mb: float) -> tuple[list[str], dict]:
+    """Modes of `case` whose memory, scaled by pixels from the same impl's `reference` result, fits the budget."""
+    if reference is None or "error" in reference:
+        return list(case["modes"]), {}
+    scale = case["height"] * case["width"] / (reference["height"] * reference["width"])
+    keep, skipped = [], {}
+    for mode in case["modes"]:
+        measured = reference["modes"].get(mode)
+        predicted = None if measured is None else max(measured["peak_rss_increase_mb"],
+                                                      measured["xla_temp_mb"] or 0.0) * scale
+        if predicted is not None and predicted > budget_mb:
+            skipped[mode] = f"needs ~{predicted / 1024:.0f} GB (linear in pixels) > budget {budget_mb / 1024:.0f} GB"
+        else:
+            keep.append(mode)
+    return keep, skipped
+
+
+def run_cases(cases: list[dict], budget_mb: float, references: dict) -> list[dict]:
+    results = []
+    for case in cases:
+        modes, skipped = _modes_within_budget(case, references.get(case["impl"]), budget_mb)
+        if case["impl"] == "jax" and skipped:
+            # The model's answer to the memory of large images: rematerialise each step in the backward pass.
+            case, modes, skipped = dict(case, remat=True), list(case["modes"]), {}
+        label = f"{case['impl']} {case['height']}x{case['width']} k={case['k']} C={case['channels']} T={case['steps']}"
+        if not modes:
+            results.append(dict(case, modes={}, skipped_modes=skipped))
+            _log(f"{label}: skipped ({skipped})")
+            continue
+        _log(f"{label} {modes}{' remat' if case.get('remat') else ''} ...")
+        result = bench.run_case_subprocess(dict(case, modes=modes))
+        result["skipped_modes"] = skipped
+        result["load_average_after"] = os.getloadavg()
+        results.append(result)
+        if "error" in result:
+            _log(f"{label}: {result['error']}")
+        else:
+            _log(label + ": " + ", ".join(f"{m} {r['median_s']:.3f} s" for m, r in result["modes"].items()))
+    return results
+
+
+def memory_markdown(results: list[dict]) -> str:
+    """Memory per pixel across the size rows: constant per-pixel cost = linear growth (no N^2 tensor)."""
+    lines = ["| impl | mode | H x W | pixels | peak RSS +MB | KB/pixel | XLA temp MB | KB/pixel (XLA) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in results:
+        for mode, m in r.get("modes", {}).items():
+            pixels = r["height"] * r["width"]
+            temp = m["xla_temp_mb"]
+            note = " (remat)" if r.get("remat") else ""
+            lines.append(f"| {r['impl']} | {mode}{note} | {r['height']}x{r['width']} | {pixels} "
+                         f"| {m['peak_rss_increase_mb']:.0f} | {1024 * m['peak_rss_increase_mb'] / pixels:.1f} "
+                         f"| {'-' if temp is None else f'{temp:.0f}'} "
+                         f"| {'-' if temp is None else f'{1024 * temp / pixels:.1f}'} |")
+    return "\n".join(lines)
+
+
+def breakdown_markdown(parts: dict, height: int, width: int) -> str:
+    lines = [f"One propagation step at {height}x{width} (k=8, C=32), median ms:", "",
+             "| impl | part | forward ms | forward+backward ms |", "| --- | --- | --- | --- |"]
+    for impl, entries in parts.items():
+        for name, entry in entries.items():
+            fb = entry.get("forward_backward_ms")
+            lines.append(f"| {impl} | {name} | {entry['forward_ms']:.1f} | {'-' if fb is None else f'{fb:.1f}'} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "results"))
+    parser.add_argument("--quick", action="store_true", help="sizes 120x160 and 228x304 only, no sweeps")
+    parser.add_argument("--sizes", default=",".join(f"{h}x{w}" for h, w in SIZES),
+                        help="comma-separated HxW of the size rows (of " + ", ".join(f"{h}x{w}" for h, w in SIZES)
+                        + "); the first is the memory reference of the others")
+    parser.add_argument("--name", default="propagation", help="results file name (without extension)")
+    parser.add_argument("--no-sweeps", action="store_true", help="sizes only")
+    parser.add_argument("--sweep-size", default="60x80", help="HxW of the k, C and T sweeps")
+    parser.add_argument("--mem-budget-mb", type=float, default=8000.0,
+                        help="skip cases predicted to need more memory than this (MB)")
+    parser.add_argument("--impls", default="jax,torch", help="comma-separated: jax, torch")
+    parser.add_argument("--no-breakdown", action="store_true", help="skip the per-part timing of one step")
+    parser.add_argument("--torch-device", default="cpu", help="device of the torch reference (cpu or cuda)")
+    parser.add_argument("--render", metavar="JSON", default=None,
+                        help="only rewrite the Markdown of a saved results file (next to it) and print it")
+    args = parser.parse_args(argv)
+    if args.render:
+        with open(args.render) as f:
+            text = render(json.load(f))
+        with open(os.path.splitext(args.render)[0] + ".md", "w") as f:
+            f.write(text + "\n")
+        print(text)
+        return 0
+    impls = [i for i in args.impls.split(",") if i]
+    started = time.time()
+    machine = bench.machine_info()
+    peak = bench.matmul_peak()
+    _log(f"matmul peak: {peak}")
+    sizes = [tuple(int(v) for v in size.lower().split("x")) for size in args.sizes.split(",") if size]
+    sizes = [size for size in sizes if size in SIZES[:2]] if args.quick else sizes
+    if any(size not in REPEATS for size in sizes):
+        parser.error(f"--sizes: each size must be one of {SIZES}")
+    base = dict(bench.PAPER_DEFAULTS, modes=list(bench.MODES), torch_device=args.torch_device)
+    results, references = [], {}
+    for height, width in sizes:
+        cases = [dict(base, impl=impl, height=height, width=width, repeats=REPEATS[(height, width)],
+                      warmup=WARMUP[(height, width)]) for impl in impls]
+        measured = run_cases(cases, args.mem_budget_mb, references)
+        for r in measured:
+            references.setdefault(r["impl"], r)  # the smallest size is every later size's memory reference
+        results += measured
+    sweep_results = []
+    if not (args.quick or args.no_sweeps):
+        sweep_height, sweep_width = (int(v) for v in args.sweep_size.lower().split("x"))
+        done = set()
+        for name, values in SWEEPS.items():
+            for value in values:
+                case = dict(base, height=sweep_height, width=sweep_width, repeats=2, modes=["forward_backward"],
+                            **{name: value})
+                key = (case["k"], case["channels"], case["steps"])
+                if key in done:  # the base point (k=8, C=32, T=6) is in every sweep: measure it once
+                    continue
+                done.add(key)
+                sweep_results += run_cases([dict(case, impl=impl) for impl in impls], args.mem_budget_mb, {})
+    parts = None
+    if not args.no_breakdown:
+        _log("breakdown 228x304 ...")
+        parts = bench.breakdown(228, 304, repeats=2)
+    report = {"machine": machine, "matmul_peak": peak, "sizes": results, "sweeps": sweep_results,
+              "sweep_size": args.sweep_size, "breakdown_228x304": parts, "wall_s": time.time() - started,
+              "load_average_at_end": os.getloadavg()}
+    text = render(report)
+    print(text)
+    print("saved:", *bench.save_results(report, text, args.out, args.name))
+    return 0
+
+
+def render(report: dict) -> str:
+    """The Markdown of a results report (also `--render results.json` to redo it from a saved run)."""
+    results, sweeps, parts = report["sizes"], report["sweeps"], report["breakdown_228x304"]
+    peak = report["matmul_peak"]
+    return "\n\n".join(filter(None, [
+        "# Propagation throughput: JAX vs PyTorch reference",
+        bench.machine_markdown(report["machine"], peak) + f" Load average at the end "
+        f"{tuple(round(v, 1) for v in report['load_average_at_end'])}; total wall {report['wall_s'] / 60:.1f} min.",
+        "## Sizes (k=8, C=32, T=6)", bench.case_markdown(results, peak["peak_gflops"]),
+        "## Speed-up (torch median / JAX median, same run)", bench.speedup_markdown(bench.speedups(results + sweeps)),
+        "## Memory per pixel (linear growth = constant KB/pixel)", memory_markdown(results),
+        sweeps and f"## Sweeps at {report.get('sweep_size', '60x80')}, forward+backward",
+        sweeps and bench.case_markdown(sweeps, peak["peak_gflops"]),
+        parts and "## Where the time goes", parts and breakdown_markdown(parts, 228, 304),
+    ]))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

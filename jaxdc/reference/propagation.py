@@ -1,0 +1,99 @@
+"""PyTorch reference of the 3-D perceptual attention propagation (`jaxdc.model.propagation`), per edge.
+
+Written the way published PyTorch propagation code does it: find the neighbours (`F.unfold` candidates +
+`torch.topk`), gather the neighbour features, concatenate the edge inputs [x_i || x_j || e_ij] and run the
+full MLPs psi (attention logit) and phi (feature update) on every edge, then softmax over {i} u N(i) and the
+beta-weighted sums (paper Eqs. 2, 5, 6). The maths (edge position e_ij, self terms, sparse re-insertion,
+weights shared by all steps) is exactly that of the JAX module's docstring; the parameter layout mirrors it
+(`psi.first`, `psi.middle.<i>`, `psi.last`, same for `phi`) so `jaxdc.reference.convert` can load a Flax state.
+The 2-D-neighbour ablation (perception_3d=False) is not mirrored.
+
+Shapes: guidance (N, H, W, C), depth and sparse (N, H, W, 1) metres, K (N, 3, 3).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn as nn
+
+from jaxdc.reference.geometry import DEPTH_EPS, backproject, gather_neighbours, window_topk_neighbours
+
+POSITION_DIMS = 3  # channels of the edge position e_ij
+
+
+class EdgeMLP(nn.Module):
+    """MLP on [x_i || y_ij || e_ij] (2C + 3 channels): Linear, (ReLU, Linear) * (layers - 1)."""
+
+    def __init__(self, channels: int, hidden: int, out: int, layers: int):
+        super().__init__()
+        self.first = nn.Linear(2 * channels + POSITION_DIMS, hidden)
+        self.middle = nn.ModuleList([nn.Linear(hidden, hidden) for _ in range(layers - 2)])
+        self.last = nn.Linear(hidden, out)
+
+    def forward(self, inputs: torch.Tensor) -> torch.Tensor:
+        h = torch.relu(self.first(inputs))
+        for layer in self.middle:
+            h = torch.relu(layer(h))
+        return self.last(h)
+
+
+class Propagation(nn.Module):
+    """T steps of attention propagation over 3-D window neighbours (reference for `jaxdc.model.Propagation`)."""
+
+    def __init__(self, channels: int, hidden: int, layers: int, steps: int, k: int, radius: int,
+                 dilation: int = 1, attention: bool = True, replace_sparse: bool = True):
+        super().__init__()
+        self.steps, self.k, self.radius, self.dilation = steps, k, radius, dilation
+        self.replace_sparse = replace_sparse
+        self.psi = EdgeMLP(channels, hidden, 1, layers) if attention else None
+        self.phi = EdgeMLP(channels, hidden, channels, layers)
+
+    @classmethod
+    def from_config(cls, config) -> Propagation:
+        """From a `jaxdc.model.config.ModelConfig` (perception_3d must be True)."""
+        if not config.perception_3d:
+            raise NotImplementedError("the torch reference mirrors the 3-D neighbour search only")
+        return cls(config.guidance_channels, config.mlp_hidden, config.mlp_layers, config.propagation_steps,
+                   config.num_neighbours, config.window_radius, config.window_dilation, config.attention,
+                   config.replace_sparse)
+
+    def _insert_sparse(self, depth: torch.Tensor, sparse: torch.Tensor) -> torch.Tensor:
+        return torch.where(sparse > 0, sparse, depth) if self.replace_sparse else depth
+
+    def forward(self, guidance: torch.Tensor, depth: torch.Tensor, sparse: torch.Tensor,
+                K: torch.Tensor) -> torch.Tensor:
+        """All steps: (T, N, H, W, 1) depth after each step."""
+        x, depth, depths = guidance, self._insert_sparse(depth, sparse), []
+        for _ in range(self.steps):
+            x, depth = self.step(x, depth, sparse, K)
+            depths.append(depth)
+        return torch.stack(depths)
+
+    def step(self, x: torch.Tensor, depth: torch.Tensor, sparse: torch.Tensor,
+             K: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """One step: (x (N, H, W, C), depth (N, H, W, 1)) -> (x', depth')."""
+        points = backproject(depth, K)
+        # Neighbour indices carry no gradient (as in JAX: integer top-k); values below do.
+        with torch.no_grad():
+            nbrs = window_topk_neighbours(points, depth > 0, self.k, self.radius, self.dilation)
+        focal = 0.5 * (K[:, 0, 0] + K[:, 1, 1])
+        scale = focal.view(-1, 1, 1, 1) / (depth.clamp(min=DEPTH_EPS) * float(self.radius * self.dilation))
+        c = x.shape[-1]
+        gathered = gather_neighbours(torch.cat([x, depth, points], dim=-1), nbrs.index)
+        x_j, d_j, p_j = gathered[..., :c], gathered[..., c:c + 1], gathered[..., c + 1:]
+        e = (p_j - points.unsqueeze(-2)) * scale.unsqueeze(-2)
+        x_i = x.unsqueeze(-2).expand_as(x_j)
+        zeros_e = torch.zeros_like(points)
+        mask = torch.cat([torch.ones_like(nbrs.valid[..., :1]), nbrs.valid], dim=-1)
+        if self.psi is None:
+            beta = mask.float() / mask.float().sum(dim=-1, keepdim=True)
+        else:
+            self_logit = self.psi(torch.cat([x, x, zeros_e], dim=-1))
+            edge_logit = self.psi(torch.cat([x_i, x_j, e], dim=-1))[..., 0]
+            logits = torch.cat([self_logit, edge_logit], dim=-1)
+            beta = torch.softmax(logits.masked_fill(~mask, -torch.inf), dim=-1)
+        phi_self = self.phi(torch.cat([x, torch.zeros_like(x), zeros_e], dim=-1))
+        phi_edge = self.phi(torch.cat([x_i, x_j - x_i, e], dim=-1))
+        x_new = beta[..., :1] * phi_self + (beta[..., 1:, None] * phi_edge).sum(dim=-2)
+        d_new = beta[..., :1] * depth + (beta[..., 1:, None] * d_j).sum(dim=-2)
+        return x_new, self._insert_sparse(d_new, sparse)
