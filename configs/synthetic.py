@@ -1,4 +1,17 @@
-"""Default experiment: the embedded synthetic dataset, small enough to train on 2 CPU cores."""
+"""Default experiment: the embedded synthetic dataset, small enough to train on 2 CPU cores in minutes.
+
+Deviations from the paper's settings (configs/nyu.py), all for a short CPU run, each measured on the
+demo's data (6 scenes x 20 frames at 96x128, 150 steps; see README "Results on the synthetic data"):
+- a smaller network: one residual block per stage, base width 16, C = 16, T = 3, 2-layer MLPs of 16,
+  window radius 3 (98 % exact 3-D neighbours, vs 99.9 % at r = 4 for 1.7x the candidates);
+- the scaffold input, so that D0 starts from a good interpolation instead of learning one;
+- photometric intensity scale 1 (images in [0, 1]) instead of 255: at 255 the photometric term
+  outweighs the sparse term ~100:1 and, on these small aliased renders, pulls D0 away from the
+  measurements (test RMSE 0.152 m vs 0.142 m at scale 1);
+- 20 % of the sparse points hidden from the network each step and kept as targets, so the sparse
+  term supervises propagation where there is no measurement;
+- learning rate 1e-3 (1e-4 learns too little in a few hundred steps).
+"""
 
 from jaxdc.config import Config
 from jaxdc.data.config import DataConfig
@@ -12,9 +25,9 @@ def get_config() -> Config:
     return Config(
         name="synthetic",
         data=DataConfig(dataset="synthetic", root="data/synthetic", height=96, width=128, adjacent_offsets=(-2, 2)),
-        model=ModelConfig(encoder_depth=18, base_width=16, guidance_channels=16, propagation_steps=6,
-                          num_neighbours=8, window_radius=4, scaffold=True),
-        loss=LossConfig(),
+        model=ModelConfig(encoder_depth=10, base_width=16, guidance_channels=16, propagation_steps=3,
+                          num_neighbours=8, window_radius=3, mlp_layers=2, mlp_hidden=16, scaffold=True),
+        loss=LossConfig(intensity_scale=1.0, sparse_holdout=0.2),
         train=TrainConfig(batch_size=4, learning_rate=1e-3, num_steps=600, log_every=10,
                           checkpoint_every=200, workdir="runs/synthetic"),
         eval=EvalConfig(protocol="synthetic", sparsity=(500,)),

@@ -36,6 +36,7 @@ class LossConfig:
     intensity_scale: float = 255.0  # images are in [0, 1]; the photometric L1 is on rgb * this (255 = paper)
     step_weights: tuple[float, ...] = ()  # weight per propagation step output (auxiliary loss); () = all 1
     d0_weight: float = 1.0  # weight of Eq. 12 on the raw initial depth D0 (0 = propagation outputs only)
+    sparse_holdout: float = 0.0  # fraction of sparse points hidden from the network each step, kept as targets
 
 
 def _safe_divide(numerator: jax.Array, denominator: jax.Array) -> jax.Array:

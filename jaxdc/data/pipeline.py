@@ -109,15 +109,25 @@ def _seeds(seed: int) -> tuple[int, int]:
 
 
 def build_train_dataset(reader, poses: PoseLookup | None, data: DataConfig, batch_size: int,
-                        seed: int) -> grain.MapDataset:
-    """The infinite, batched training MapDataset (module docstring); element k is batch k."""
+                        seed: int, process_index: int = 0, process_count: int = 1) -> grain.MapDataset:
+    """The infinite, batched training MapDataset (module docstring); element k is batch k.
+
+    With several processes (data-parallel training), process p keeps rows p, p + P, ... of every global
+    batch of `batch_size`: the same shuffle, augmentation seeds and dropped remainder as one process,
+    batched by batch_size / P. With one process the elements are the global batches themselves.
+    """
     if len(reader) < batch_size:
         raise InputDataError(reader.root, f"{len(reader)} training frames, fewer than one batch of {batch_size}")
+    if batch_size % process_count:
+        raise ValueError(f"batch size {batch_size} is not a multiple of the process count {process_count}")
     shuffle_seed, sample_seed = _seeds(seed)
-    return (grain.MapDataset.range(len(reader))
-            .shuffle(seed=shuffle_seed)
-            .random_map(TrainSampleLoader(reader, poses, data), seed=sample_seed)
-            .batch(batch_size, drop_remainder=True)
+    samples = (grain.MapDataset.range(len(reader))
+               .shuffle(seed=shuffle_seed)
+               .random_map(TrainSampleLoader(reader, poses, data), seed=sample_seed))
+    used = len(reader) // batch_size * batch_size
+    # Slices keep grain's epoch offset, so every repeat is reshuffled exactly as without slicing.
+    return (samples[:used][process_index::process_count]
+            .batch(batch_size // process_count, drop_remainder=True)
             .repeat(None))
 
 
@@ -159,11 +169,16 @@ def steps_per_epoch(config) -> int:
     return len(reader) // config.train.batch_size
 
 
-def make_train_iterator(config, start_step: int = 0) -> grain.DatasetIterator:
-    """Training batches of `config` (a jaxdc.config.Config) from step `start_step` on; see the module docstring."""
+def make_train_iterator(config, start_step: int = 0, process_index: int = 0,
+                        process_count: int = 1) -> grain.DatasetIterator:
+    """Training batches of `config` (a jaxdc.config.Config) from step `start_step` on; see the module docstring.
+
+    process_index / process_count: this process's share of each global batch (`build_train_dataset`).
+    """
     data = config.data
     reader = open_reader(data, data.train_split, seed=config.seed)
-    dataset = build_train_dataset(reader, load_pose_table(data, reader), data, config.train.batch_size, config.seed)
+    dataset = build_train_dataset(reader, load_pose_table(data, reader), data, config.train.batch_size, config.seed,
+                                  process_index, process_count)
     return iterate(dataset, data, start_step)
 
 

@@ -44,10 +44,10 @@ class DemoPlan:
     figure_images: int  # test images shown in the qualitative figure
 
 
-# Training length: one step of configs/synthetic.py (batch 4, 96x128) costs about 7 CPU-seconds, so
-# ~200 steps is what fits the 15-minute budget on 2 cores next to rendering, poses and evaluation.
+# Training length: one step of configs/synthetic.py (batch 4, 96x128) costs about 1.5 CPU-seconds, so
+# 300 steps fit the 15-minute budget on 2 cores next to rendering, poses and evaluation.
 FULL = DemoPlan(scenes=6, test_scenes=1, frames=20, height=96, width=128, figure_images=4,
-                overrides=("train.num_steps=200", "train.checkpoint_every=100"))
+                overrides=("train.num_steps=300", "train.checkpoint_every=100"))
 SMOKE = DemoPlan(scenes=2, test_scenes=1, frames=6, height=32, width=48, figure_images=2, overrides=(
     "data.height=32", "data.width=48", "train.num_steps=2", "train.batch_size=2", "train.log_every=1",
     "train.checkpoint_every=2", "model.base_width=8", "model.guidance_channels=8", "model.propagation_steps=2",

@@ -14,7 +14,7 @@ class ModelConfig:
     d0_log_range: float = 3.0  # D0 = reference * exp(r * tanh(o / r)): at most e^r times off the reference
     propagation_steps: int = 6  # T: propagation iterations; the depth after each is returned
     num_neighbours: int = 8  # k: neighbours per pixel, re-estimated every step
-    window_radius: int = 3  # r: candidates are the (2r+1)^2 pixels around each pixel
+    window_radius: int = 4  # r: candidates are the (2r+1)^2 pixels around each pixel (r = 4: 99.9 % exact 3-D kNN)
     window_dilation: int = 1  # spacing of the candidate window in pixels
     mlp_hidden: int = 32  # hidden width of the psi (attention) and phi (feature) MLPs
     mlp_layers: int = 3  # linear layers of psi and phi (the paper's "three-layer MLP"), >= 2

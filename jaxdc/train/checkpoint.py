@@ -111,7 +111,7 @@ def load_model(checkpoint_dir: str | os.PathLike) -> tuple[nnx.Module, Config]:
             config=ocp.args.JsonRestore()))["config"])
         abstract_model = nnx.eval_shape(lambda: build_model(config))
         graphdef, params, rest = nnx.split(abstract_model, nnx.Param, ...)
-        device = jax.sharding.SingleDeviceSharding(jax.devices()[0])
+        device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
         target = jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=device),
                               {"params": params, "rest": rest})
         variables = manager.restore(step, args=ocp.args.Composite(model=ocp.args.StandardRestore(target)))["model"]

@@ -9,8 +9,9 @@ package is installed (nothing otherwise). Checkpoints every `train.checkpoint_ev
 
 With several devices the step runs data-parallel over all of them (`jaxdc.train.distributed`: batch
 split over a device mesh, state replicated; train.batch_size is the global batch); with several
-processes each reads its own rows of every batch, and only process 0 writes config.json, metrics,
-TensorBoard and the progress bar. With one device nothing of that is involved.
+processes (started from the JAXDC_* environment variables of that module) each reads its own rows of
+every batch, and only process 0 writes config.json, metrics, TensorBoard and the progress bar. With one
+device nothing of that is involved.
 
 `resume=True` restores the latest checkpoint (parameters, optimiser state, step, RNG key, data iterator
 position) and continues; because every batch is a pure function of (seed, step) and the step is
@@ -101,6 +102,7 @@ def train(config: Config, resume: bool = False) -> dict:
     for name in ("batch_size", "log_every", "checkpoint_every", "max_checkpoints"):
         if getattr(config.train, name) < 1:
             raise ConfigError(f"train.{name} must be >= 1, got {getattr(config.train, name)}")
+    distributed.initialize_from_env()  # multi-host runs (JAXDC_COORDINATOR, ...); before any JAX computation
     logging = distributed.is_logging_process()
     workdir = os.path.abspath(config.train.workdir)
     os.makedirs(workdir, exist_ok=True)

@@ -76,7 +76,7 @@ def create_train_state(model: nnx.Module, optimizer: optax.GradientTransformatio
     graphdef, params, rest = nnx.split(model, nnx.Param, ...)
     state = TrainState(graphdef=graphdef, params=params, rest=rest, opt_state=optimizer.init(params),
                        step=jnp.zeros((), jnp.int32), rng=jax.random.PRNGKey(seed), skipped=jnp.zeros((), jnp.int32))
-    return jax.device_put(state, jax.devices()[0])
+    return jax.device_put(state, jax.local_devices()[0])
 
 
 def model_from_state(state: TrainState) -> nnx.Module:

@@ -39,6 +39,19 @@ def _monitor(prediction: jax.Array, gt: jax.Array) -> dict:
             "monitor_rmse": jnp.sqrt(jnp.sum(mask * jnp.square(error)) / count)}
 
 
+def hide_sparse_points(sparse: jax.Array, key: jax.Array, fraction: float) -> jax.Array:
+    """The network's sparse input: `sparse` (B,H,W,1) metres with each point dropped with probability `fraction`.
+
+    The dropped points stay in the loss targets. With the sparse depths re-inserted into every propagation
+    output, the points the network sees give the sparse term exactly zero there; the hidden ones are what
+    supervises propagation (and D0) at pixels without a measurement, which is the task at test time.
+    """
+    if fraction <= 0.0:
+        return sparse
+    keep = jax.random.uniform(key, sparse.shape) >= fraction
+    return jnp.where(keep, sparse, 0.0)
+
+
 def _select(keep_new: jax.Array, new, old):
     return jax.tree.map(lambda a, b: jnp.where(keep_new, a, b), new, old)
 
@@ -54,9 +67,12 @@ def train_step_fn(optimizer: optax.GradientTransformation, loss_config: LossConf
     """
 
     def step(state: TrainState, batch: dict) -> tuple[TrainState, dict]:
+        sparse_input = hide_sparse_points(batch["sparse"], jax.random.fold_in(state.rng, state.step),
+                                          loss_config.sparse_holdout)
+
         def loss_fn(params):
             model = nnx.merge(state.graphdef, params, state.rest)
-            outputs = model(batch["rgb"], batch["sparse"], batch["K"])
+            outputs = model(batch["rgb"], sparse_input, batch["K"])
             loss, metrics = total_loss(outputs, batch, loss_config)
             rest = nnx.state(model, nnx.Not(nnx.Param))
             return loss, (metrics, rest, outputs["depths"][-1])

@@ -8,7 +8,7 @@ import os
 import jax
 import numpy as np
 import pytest
-from conftest import tiny_config
+from tiny_setup import tiny_config
 from flax import nnx
 
 from jaxdc.config import ConfigError, config_from_dict

@@ -5,10 +5,10 @@ from __future__ import annotations
 import jax
 import numpy as np
 import pytest
-from conftest import synthetic_batch, tiny_config
+from tiny_setup import synthetic_batch, tiny_config
 
 from jaxdc.train.state import build_model, create_train_state
-from jaxdc.train.step import optimizer_and_step, step_inputs
+from jaxdc.train.step import hide_sparse_points, optimizer_and_step, step_inputs
 
 STEPS_PER_EPOCH = 4  # as the loop tests' dataset (8 frames, batch 2): the same compiled step is shared
 METRICS = {"loss", "sparse_mse", "photometric", "smoothness", "photometric_coverage", "pose_valid_fraction",
@@ -74,3 +74,18 @@ def test_non_finite_batch_skips_the_update_and_is_counted(setup):
     state, metrics = train_step(state, step_inputs(synthetic_batch(4)))
     assert float(metrics["finite"]) == 1.0 and int(state.skipped) == 1
     assert np.all(np.isfinite(np.concatenate([np.ravel(x) for x in jax.tree.leaves(host(state.params))])))
+
+
+def test_hide_sparse_points_drops_a_fraction_and_invents_nothing():
+    rng = np.random.default_rng(0)
+    sparse = np.where(rng.random((2, 64, 64, 1)) < 0.25, 1.0 + rng.random((2, 64, 64, 1)), 0.0).astype(np.float32)
+    hide = jax.jit(hide_sparse_points, static_argnums=2)
+    key = jax.random.PRNGKey(3)
+    hidden = np.asarray(hide(sparse, key, 0.5))
+    kept = hidden > 0
+    assert np.all(hidden[kept] == sparse[kept])  # survivors keep their exact depth
+    assert not np.any(kept & (sparse == 0))  # no point appears where there was none
+    assert 0.4 < kept.sum() / (sparse > 0).sum() < 0.6
+    np.testing.assert_array_equal(hidden, hide(sparse, key, 0.5))  # a pure function of the key
+    assert not np.array_equal(hidden, hide(sparse, jax.random.PRNGKey(4), 0.5))
+    np.testing.assert_array_equal(hide(sparse, key, 0.0), sparse)

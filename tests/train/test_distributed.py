@@ -1,0 +1,259 @@
+"""Data-parallel training: per-process data shards, batch-size checks, and a 2-device run on CPU.
+
+The 2-device run needs XLA_FLAGS=--xla_force_host_platform_device_count=2 before jax is imported, so it
+runs this file as a script in a subprocess (`main` below); the test process compares what it saved.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from tiny_setup import replace_train, tiny_config
+
+STEPS, RESUME_AT = 4, 2  # steps of the 2-device run; its checkpoint, restored for the resumed run
+SGD_LEARNING_RATE = 2e-3  # moves the parameters by ~0.04 in 4 steps (loss 6.7 -> 1.3), far beyond the tolerance
+
+
+def small_config(root: str, workdir: str):
+    """`tiny_config` with the smallest network (one encoder block per stage, T = 1, 2-layer MLPs), one
+    photometric scale, and only the sparse term in the gradient.
+
+    The photometric and smoothness terms are still computed (and compared, as metrics) but weighted 0:
+    they are L1 terms whose float32 gradients at a freshly initialised, nearly flat depth are dominated
+    by rounding (sign(x) at x ~ 0; the float32 gradient of the smoothness term is ~20 % off its float64
+    value there, on one device), so no float32 run, however parallelised, reproduces them to 1e-5.
+    """
+    config = tiny_config(root, workdir)
+    return dataclasses.replace(
+        config, model=dataclasses.replace(config.model, encoder_depth=10, propagation_steps=1, mlp_layers=2),
+        loss=dataclasses.replace(config.loss, photometric_scales=1, gamma_photometric=0.0, gamma_smoothness=0.0))
+
+
+def initial_network(config):
+    """The network of `config` with LeCun-normal kernels, unit scales and zero biases drawn on the host.
+
+    Eager flax initialisation compiles one small program per layer, which costs more CPU here than the
+    train steps themselves; both runs start from this same network, so its exact init does not matter.
+    """
+    import jax
+    from flax import nnx
+
+    from jaxdc.train.state import build_model
+
+    rng = np.random.default_rng(config.seed)
+    graphdef, params, rest = nnx.split(nnx.eval_shape(lambda: build_model(config)), nnx.Param, ...)
+
+    def draw(path, leaf):
+        name = jax.tree_util.keystr(path)  # e.g. "['encoder_decoder']['fuse']['conv']['kernel'].value"
+        if "['scale']" in name:
+            return np.ones(leaf.shape, leaf.dtype)
+        if "['kernel']" in name:
+            fan_in = int(np.prod(leaf.shape[:-1]))
+            return (rng.standard_normal(leaf.shape) / np.sqrt(fan_in)).astype(leaf.dtype)
+        return np.zeros(leaf.shape, leaf.dtype)
+
+    return nnx.merge(graphdef, jax.tree.map_with_path(draw, params), jax.tree.map_with_path(draw, rest))
+
+
+def test_batch_size_must_split_evenly_over_devices():
+    from jaxdc.config import ConfigError
+    from jaxdc.train.distributed import per_process_batch_size
+
+    assert per_process_batch_size(8, num_devices=4, num_processes=2) == 4
+    assert per_process_batch_size(6, num_devices=2) == 6
+    for batch, devices in ((3, 2), (0, 1), (6, 4)):
+        with pytest.raises(ConfigError, match="multiple of the number of devices"):
+            per_process_batch_size(batch, num_devices=devices)
+
+
+def test_distributed_config_from_env():
+    from jaxdc.config import ConfigError
+    from jaxdc.train.distributed import DistributedConfig, initialize_from_env
+
+    assert not DistributedConfig.from_env({}).enabled
+    assert initialize_from_env({}) is False  # nothing configured: single process, jax.distributed untouched
+    config = DistributedConfig.from_env({"JAXDC_COORDINATOR": "10.0.0.1:1234", "JAXDC_NUM_PROCESSES": "4",
+                                         "JAXDC_PROCESS_ID": "3", "JAXDC_LOCAL_DEVICE_IDS": "0,1"})
+    assert config == DistributedConfig("10.0.0.1:1234", 4, 3, (0, 1), None) and config.enabled
+    assert DistributedConfig.from_env({"JAXDC_DISTRIBUTED": "auto"}).enabled
+    for env, problem in (({"JAXDC_COORDINATOR": "h:1"}, "missing"),
+                         ({"JAXDC_COORDINATOR": "h:1", "JAXDC_NUM_PROCESSES": "two", "JAXDC_PROCESS_ID": "0"},
+                          "not an integer"),
+                         ({"JAXDC_COORDINATOR": "h:1", "JAXDC_NUM_PROCESSES": "2", "JAXDC_PROCESS_ID": "2"},
+                          "must lie in")):
+        with pytest.raises(ConfigError, match=problem):
+            DistributedConfig.from_env(env)
+
+
+def test_process_shards_partition_the_global_batches(dataset_root):
+    """Process p of 2 gets rows p, p+2, ... of every global batch, across epoch boundaries (8 frames,
+    batch 6: 1 step per epoch, 2 frames dropped per epoch) and from a start step."""
+    from jaxdc.data.pipeline import make_train_iterator
+    from jaxdc.train.distributed import process_train_iterator
+
+    config = replace_train(tiny_config(dataset_root, "unused"), batch_size=6)
+    steps = 3
+    iterator = make_train_iterator(config)
+    full = [next(iterator) for _ in range(steps)]
+    single = process_train_iterator(config, process_index=0, process_count=1)
+    for batch in full:
+        for key, value in next(single).items():
+            np.testing.assert_array_equal(value, batch[key], err_msg=key)
+    for p in range(2):
+        shard = process_train_iterator(config, process_index=p, process_count=2)
+        for batch in full:
+            local = next(shard)
+            assert local["rgb"].shape[0] == 3
+            for key, value in local.items():
+                np.testing.assert_array_equal(value, batch[key][p::2], err_msg=f"process {p} {key}")
+    later = next(process_train_iterator(config, start_step=2, process_index=1, process_count=2))
+    np.testing.assert_array_equal(later["index"], full[2]["index"][1::2])
+    assert not np.array_equal(full[0]["index"], full[1]["index"])  # each epoch is reshuffled
+
+
+@pytest.fixture(scope="module")
+def two_device_run(dataset_root, tmp_path_factory):
+    """Runs `main` with 2 CPU devices; returns the arrays it saved."""
+    out = tmp_path_factory.mktemp("distributed")
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
+    result = subprocess.run([sys.executable, os.path.abspath(__file__), dataset_root, str(out)], env=env,
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    with open(out / "summary.json") as f:
+        summary = json.load(f)
+    return summary, np.load(out / "params.npz")
+
+
+def metric_table(records: list[dict]) -> dict:
+    """{metric: values per step} from the per-step metric dicts."""
+    return {key: np.array([r[key] for r in records]) for key in records[0]}
+
+
+def test_two_device_run_matches_one_device_run(two_device_run):
+    summary, params = two_device_run
+    assert summary["devices"] == 2 and summary["batch_devices"] == 2 and summary["state_replicated"]
+    one, two = metric_table(summary["metrics_one"]), metric_table(summary["metrics_two"])
+    assert set(one) == set(two) and {"loss", "photometric", "smoothness", "grad_norm"} <= set(one)
+    for key in one:  # every loss term (also the 0-weighted ones), coverage, gradient norm, per step
+        np.testing.assert_allclose(two[key], one[key], rtol=1e-5, atol=1e-7, err_msg=key)
+    assert one["loss"][-1] < one["loss"][0]
+    references = sorted(k for k in params if k.startswith("one/"))
+    moved = max(np.abs(params[k] - params[k.replace("one/", "initial/")]).max() for k in references)
+    assert moved > 1e-2  # training moved the parameters far beyond the tolerance below
+    for key in references:
+        np.testing.assert_allclose(params[key.replace("one/", "two/")], params[key], atol=1e-5, rtol=0, err_msg=key)
+
+
+def test_two_device_resume_matches_uninterrupted(two_device_run):
+    summary, params = two_device_run
+    assert summary["restored_step"] == RESUME_AT
+    resumed, two = metric_table(summary["metrics_resumed"]), metric_table(summary["metrics_two"][RESUME_AT:])
+    for key in two:
+        np.testing.assert_allclose(resumed[key], two[key], rtol=1e-6, atol=1e-8, err_msg=key)
+    for key in (k for k in params if k.startswith("two/")):
+        np.testing.assert_allclose(params[key.replace("two/", "resumed/")], params[key], atol=1e-6, rtol=0,
+                                   err_msg=key)
+
+
+def test_jaxdc_train_runs_data_parallel(two_device_run):
+    """`loop.train` on 2 devices: the sharded step (compiled once), metric lines, checkpoint; its first
+    loss (before any update, so optimiser-independent) is the one-device run's."""
+    summary, _ = two_device_run
+    assert summary["loop_compilations"] == 1
+    assert [line["step"] for line in summary["loop_lines"]] == [1, 2] and summary["loop_checkpoints"] == ["2"]
+    np.testing.assert_allclose(summary["loop_lines"][0]["loss"], summary["metrics_one"][0]["loss"], rtol=1e-5)
+
+
+def test_two_device_indivisible_batch_is_refused(two_device_run):
+    summary, _ = two_device_run
+    for error in summary["indivisible_errors"]:  # place_batch, then `jaxdc train` with train.batch_size = 3
+        assert "train.batch_size = 3 (the global batch) must be a positive multiple of the number of devices, 2" \
+            in error
+
+
+def main(root: str, out: str) -> None:
+    """The 2-device side (run with 2 host devices): the same 4 steps on one device with the plain jitted
+    step and on the mesh with the sharded step (checkpointed after step 2), the resumed steps 3-4, a
+    2-step `loop.train`, and a global batch of 3 offered to `place_batch` and to `loop.train`."""
+    import jax
+    import optax
+
+    from jaxdc.config import ConfigError
+    from jaxdc.data.pipeline import make_train_iterator, steps_per_epoch
+    from jaxdc.train import distributed, loop
+    from jaxdc.train.checkpoint import Checkpointer
+    from jaxdc.train.state import create_train_state
+    from jaxdc.train.step import make_train_step, optimizer_and_step, step_inputs
+
+    config = small_config(root, os.path.join(out, "run"))
+    # Plain SGD: Adam's first steps are ~lr * sign(gradient), which hides gradient errors and turns
+    # summation-order noise in near-zero gradients into lr-sized parameter differences.
+    optimizer = optax.inject_hyperparams(optax.sgd)(learning_rate=SGD_LEARNING_RATE)
+    mesh = distributed.make_data_mesh()
+    sharded_step = distributed.make_sharded_train_step(optimizer, config.loss, mesh)
+    initial = jax.device_get(create_train_state(initial_network(config), optimizer, config.seed))
+
+    def run(state, step, iterator, steps, place, checkpointer=None):
+        records = []
+        for _ in range(steps):
+            state, metrics = step(state, place(step_inputs(next(iterator))))
+            records.append({key: float(value) for key, value in metrics.items()})
+            if checkpointer is not None and int(state.step) == RESUME_AT:
+                checkpointer.save(state, iterator, config)
+        return state, records
+
+    one, metrics_one = run(jax.device_put(initial, jax.devices()[0]), make_train_step(optimizer, config.loss),
+                           make_train_iterator(config), STEPS, place=lambda batch: batch)
+    checkpointer = Checkpointer(os.path.join(out, "checkpoints"), max_to_keep=2)
+    place = functools.partial(distributed.place_batch, mesh=mesh)
+    probe = place(step_inputs(next(distributed.process_train_iterator(config))))
+    two, metrics_two = run(distributed.replicate(initial, mesh), sharded_step,
+                           distributed.process_train_iterator(config), STEPS, place, checkpointer)
+    checkpointer.close()
+
+    checkpointer = Checkpointer(os.path.join(out, "checkpoints"), max_to_keep=2)
+    iterator = distributed.process_train_iterator(config)
+    restored = checkpointer.restore(distributed.replicate(initial, mesh), iterator, step=RESUME_AT)
+    restored_step = int(restored.step)
+    resumed, metrics_resumed = run(restored, sharded_step, iterator, STEPS - RESUME_AT, place)
+    checkpointer.close()
+
+    # `jaxdc train` itself on the 2 devices, from the same network (its slow eager init patched out).
+    loop.build_model = initial_network
+    loop.train(replace_train(config, num_steps=2))
+    with open(os.path.join(config.train.workdir, "metrics.jsonl")) as f:
+        loop_lines = [json.loads(line) for line in f]
+    loop_optimizer, _ = optimizer_and_step(config.train, steps_per_epoch(config), config.loss)
+    loop_step = distributed.sharded_train_step(loop_optimizer, config.loss, distributed.make_data_mesh())
+
+    refusals = []
+    for attempt in (lambda: place({"rgb": np.zeros((3, 4), np.float32)}),
+                    lambda: loop.train(replace_train(config, batch_size=3, workdir=os.path.join(out, "odd")))):
+        try:
+            attempt()
+            refusals.append("")
+        except ConfigError as error:
+            refusals.append(str(error))
+    leaves = {name: jax.tree.leaves(jax.device_get(state.params)) for name, state in
+              (("initial", initial), ("one", one), ("two", two), ("resumed", resumed))}
+    np.savez(os.path.join(out, "params.npz"),
+             **{f"{name}/{i}": leaf for name, values in leaves.items() for i, leaf in enumerate(values)})
+    with open(os.path.join(out, "summary.json"), "w") as f:
+        json.dump({"devices": jax.device_count(), "batch_devices": len(probe["rgb"].sharding.device_set),
+                   "state_replicated": all(leaf.sharding.is_fully_replicated for leaf in jax.tree.leaves(two)),
+                   "metrics_one": metrics_one, "metrics_two": metrics_two, "metrics_resumed": metrics_resumed,
+                   "restored_step": restored_step, "indivisible_errors": refusals, "loop_lines": loop_lines,
+                   "loop_compilations": loop_step._cache_size(),
+                   "loop_checkpoints": sorted(os.listdir(os.path.join(config.train.workdir, "checkpoints")))}, f)
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:3])
