@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 import time
 
@@ -82,19 +81,6 @@ def run_config(spec: dict) -> dict:
             "model": config_to_dict(config)["model"]}
 
 
-def _run_subprocess(spec: dict, timeout_s: float) -> dict:
-    command = [sys.executable, os.path.abspath(__file__), "--worker", json.dumps(spec)]
-    try:
-        done = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        return dict(spec, error=f"timed out after {timeout_s:.0f} s")
-    lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
-    if done.returncode != 0 or not lines:
-        tail = (done.stderr or done.stdout).strip().splitlines()[-3:]
-        return dict(spec, error=f"exit code {done.returncode}: {' | '.join(tail)}")
-    return json.loads(lines[-1])
-
-
 def markdown(report: dict) -> str:
     lines = ["# Train-step throughput (whole network, jitted step)", "",
              bench.machine_markdown(report["machine"], report["matmul_peak"]), "",
@@ -132,7 +118,9 @@ def main(argv: list[str] | None = None) -> int:
         if name == "nyu":
             overrides += [f"train.batch_size={args.nyu_batch}", "model.remat=True"]
         print(f"[{time.strftime('%H:%M:%S')}] {name} {overrides} ...", file=sys.stderr, flush=True)
-        result = _run_subprocess({"config": name, "overrides": overrides, "steps": args.steps}, args.timeout_s)
+        result = bench.run_worker_subprocess([sys.executable, os.path.abspath(__file__), "--worker"],
+                                              {"config": name, "overrides": overrides, "steps": args.steps},
+                                              args.timeout_s)
         outcome = result["error"] if "error" in result else f"{result['images_per_s']:.3g} images/s"
         print(f"[{time.strftime('%H:%M:%S')}] {name}: {outcome}", file=sys.stderr, flush=True)
         report["results"].append(result)

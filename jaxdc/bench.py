@@ -277,18 +277,26 @@ def _cuda_peak_increase(case: dict, before: float | None) -> float | None:
     return torch.cuda.max_memory_allocated() / 2 ** 20 - before
 
 
-def run_case_subprocess(case: dict, timeout_s: float = 1800) -> dict:
-    """run_case in a fresh Python process; on failure (e.g. killed for memory) the error is recorded."""
-    command = [sys.executable, "-m", "jaxdc.bench", "--worker", json.dumps(case)]
+def run_worker_subprocess(command: list[str], spec: dict, timeout_s: float) -> dict:
+    """Runs `command + [json(spec)]` in a fresh Python process and returns the last JSON line it prints.
+
+    A fresh process per case gives each its own peak-memory reading and survives a case being killed
+    (e.g. for memory): then the spec comes back with an `error` field instead of results.
+    """
     try:
-        done = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s)
+        done = subprocess.run(command + [json.dumps(spec)], capture_output=True, text=True, timeout=timeout_s)
     except subprocess.TimeoutExpired:
-        return dict(case, error=f"timed out after {timeout_s:.0f} s")
+        return dict(spec, error=f"timed out after {timeout_s:.0f} s")
     lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
     if done.returncode != 0 or not lines:
         tail = (done.stderr or done.stdout).strip().splitlines()[-3:]
-        return dict(case, error=f"exit code {done.returncode}: {' | '.join(tail)}")
+        return dict(spec, error=f"exit code {done.returncode}: {' | '.join(tail)}")
     return json.loads(lines[-1])
+
+
+def run_case_subprocess(case: dict, timeout_s: float = 1800) -> dict:
+    """run_case in a fresh Python process (`run_worker_subprocess`)."""
+    return run_worker_subprocess([sys.executable, "-m", "jaxdc.bench", "--worker"], case, timeout_s)
 
 
 def breakdown(height: int, width: int, repeats: int = 3, k: int = 8, channels: int = 32) -> dict:

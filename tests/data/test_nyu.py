@@ -117,7 +117,7 @@ def test_bad_files_are_refused(tmp_path, kind, problem, write_h5):
     dataset = NyuDataset(tmp_path, "train", adjacent_offsets=())
     with pytest.raises(InputDataError, match=problem) as info:
         dataset.load(0)
-    assert info.value.source == str(path)
+    assert info.value.source.startswith(str(path))  # the file, or "file:dataset"
 
 
 def test_missing_or_empty_split_is_refused(tmp_path):
