@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import datetime
 import functools
-import json
 import os
 import platform
 import statistics
@@ -32,6 +31,7 @@ import numpy as np
 import scipy
 from scipy.spatial import cKDTree
 
+from jaxdc import bench
 from jaxdc.data.synth import render_sequence
 from jaxdc.geometry import backproject, topk_neighbours_3d
 from jaxdc.model.config import ModelConfig
@@ -162,14 +162,11 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(row)
             print(f"{height}x{width} r={radius}: compile {compile_s:.2f} s, {per_call * 1e3:.1f} ms/call, "
                   f"recall {recall:.4f}, pixel exact {exact:.4f}", flush=True)
-    os.makedirs(args.out, exist_ok=True)
     settings = {key: value for key, value in vars(args).items() if key != "out"}
-    with open(os.path.join(args.out, "bench_neighbours.json"), "w") as f:
-        json.dump({"environment": env, "settings": settings, "rows": rows}, f, indent=2)
     markdown = _markdown(env, args, rows)
-    with open(os.path.join(args.out, "bench_neighbours.md"), "w") as f:
-        f.write(markdown)
     print(markdown)
+    bench.save_results({"environment": env, "settings": settings, "rows": rows}, markdown, args.out,
+                       "bench_neighbours")
     return 0
 
 

@@ -23,7 +23,6 @@ import argparse
 import dataclasses
 import datetime
 import functools
-import json
 import os
 import platform
 import sys
@@ -34,6 +33,7 @@ import cv2
 import numpy as np
 
 from jaxdc import __version__ as jaxdc_version
+from jaxdc import bench
 from jaxdc.data.sparse import sample_features, sample_uniform
 from jaxdc.data.synth import render_dataset, render_sequence
 from jaxdc.poses import estimate
@@ -209,13 +209,9 @@ def main(argv: list[str] | None = None) -> int:
                               seed=0, test_scenes=0)
         for workers in sorted({1, args.workers}):
             report["throughput"].append(throughput(root, workers, base))
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "pose_accuracy.json"), "w") as f:
-        json.dump(report, f, indent=2)
     text = markdown(report)
-    with open(os.path.join(args.out, "pose_accuracy.md"), "w") as f:
-        f.write(text)
     print(text)
+    bench.save_results(report, text, args.out, "pose_accuracy")
     return 0
 
 
