@@ -91,12 +91,14 @@ class Neighbours(NamedTuple):
 
 
 def window_topk_neighbours(points: torch.Tensor, valid: torch.Tensor, k: int, radius: int,
-                           dilation: int = 1) -> Neighbours:
+                           dilation: int = 1, raster_ties: bool = False) -> Neighbours:
     """k nearest of the (2r+1)^2 - 1 window candidates by 3-D distance: `F.unfold` + `torch.topk`.
 
     points (N, H, W, 3) metres, valid (N, H, W, 1) (> 0 = valid depth). The pixel itself, candidates outside
     the image and candidates without valid depth are never chosen; unfilled slots have valid = False,
     index = the query pixel and distance = 0 (the conventions of `jaxdc.geometry.topk_neighbours_3d`).
+    raster_ties: a stable sort instead of topk, so equal distances resolve in the window's raster order, the
+    rule of `jaxdc.geometry.topk_neighbours_2d` (on the pixel grid, ties are the rule, not the exception).
     """
     n, height, width, _ = points.shape
     size, pad = 2 * radius + 1, radius * dilation
@@ -115,7 +117,11 @@ def window_topk_neighbours(points: torch.Tensor, valid: torch.Tensor, k: int, ra
     # Flat indices unfolded in float64 (exact up to 2^53 pixels); padding yields 0 but is never admissible.
     flat_index = torch.arange(height * width, dtype=torch.float64, device=points.device)
     candidate_index = unfold(flat_index.view(1, height, width, 1).expand(n, -1, -1, -1))[:, 0, keep].long()
-    negative, slot = torch.topk(torch.where(admissible, -d2, torch.full_like(d2, -torch.inf)), k, dim=1)
+    scores = torch.where(admissible, -d2, torch.full_like(d2, -torch.inf))
+    if raster_ties:
+        negative, slot = (x[:, :k] for x in torch.sort(scores, dim=1, descending=True, stable=True))
+    else:
+        negative, slot = torch.topk(scores, k, dim=1)
     found = torch.isfinite(negative)
     own = torch.arange(height * width, device=points.device).view(1, 1, -1)
     index = torch.where(found, torch.gather(candidate_index, 1, slot), own)

@@ -278,6 +278,10 @@ def run_parity(height: int, width: int, seed: int = 0, batch: int = 1) -> list[C
         form = "per-edge" if per_edge else "efficient"
         rows.append(Comparison(f"propagation step ({form}) features", "relative", relative(x, ref_x), RELATIVE_TOL))
         rows.append(Comparison(f"propagation step ({form}) depth", "relative", relative(d, ref_d), RELATIVE_TOL))
+    ablation = dataclasses.replace(model_config, perception_3d=False)
+    (x, d), (ref_x, ref_d) = case_propagation_step(gentle, ablation)
+    rows.append(Comparison("propagation step (2-D neighbours ablation) depth", "relative", relative(d, ref_d),
+                           RELATIVE_TOL))
     steps = model_config.propagation_steps
     (depths, _), (ref_depths, _) = case_propagation(gentle, model_config, gradients=False)
     rows.append(Comparison(f"propagation T={steps} depths", "relative", relative(depths, ref_depths), RELATIVE_TOL))

@@ -6,7 +6,9 @@ full MLPs psi (attention logit) and phi (feature update) on every edge, then sof
 beta-weighted sums (paper Eqs. 2, 5, 6). The maths (edge position e_ij, self terms, sparse re-insertion,
 weights shared by all steps) is exactly that of the JAX module's docstring; the parameter layout mirrors it
 (`psi.first`, `psi.middle.<i>`, `psi.last`, same for `phi`) so `jaxdc.reference.convert` can load a Flax state.
-The 2-D-neighbour ablation (perception_3d=False) is not mirrored.
+The 2-D-neighbour ablation (perception_3d=False) runs the same window search on the pixel grid [u, v, 0]
+(image distance, every in-image pixel admissible, ties in raster order) with e_ij = [du, dv, 0] / R, as the
+JAX module does.
 
 Shapes: guidance (N, H, W, C), depth and sparse (N, H, W, 1) metres, K (N, 3, 3).
 """
@@ -16,7 +18,7 @@ from __future__ import annotations
 import torch
 import torch.nn as nn
 
-from jaxdc.reference.geometry import DEPTH_EPS, backproject, gather_neighbours, window_topk_neighbours
+from jaxdc.reference.geometry import DEPTH_EPS, Neighbours, backproject, gather_neighbours, window_topk_neighbours
 
 POSITION_DIMS = 3  # channels of the edge position e_ij
 
@@ -41,21 +43,19 @@ class Propagation(nn.Module):
     """T steps of attention propagation over 3-D window neighbours (reference for `jaxdc.model.Propagation`)."""
 
     def __init__(self, channels: int, hidden: int, layers: int, steps: int, k: int, radius: int,
-                 dilation: int = 1, attention: bool = True, replace_sparse: bool = True):
+                 dilation: int = 1, attention: bool = True, replace_sparse: bool = True, perception_3d: bool = True):
         super().__init__()
         self.steps, self.k, self.radius, self.dilation = steps, k, radius, dilation
-        self.replace_sparse = replace_sparse
+        self.replace_sparse, self.perception_3d = replace_sparse, perception_3d
         self.psi = EdgeMLP(channels, hidden, 1, layers) if attention else None
         self.phi = EdgeMLP(channels, hidden, channels, layers)
 
     @classmethod
     def from_config(cls, config) -> Propagation:
-        """From a `jaxdc.model.config.ModelConfig` (perception_3d must be True)."""
-        if not config.perception_3d:
-            raise NotImplementedError("the torch reference mirrors the 3-D neighbour search only")
+        """From a `jaxdc.model.config.ModelConfig`."""
         return cls(config.guidance_channels, config.mlp_hidden, config.mlp_layers, config.propagation_steps,
                    config.num_neighbours, config.window_radius, config.window_dilation, config.attention,
-                   config.replace_sparse)
+                   config.replace_sparse, config.perception_3d)
 
     def _insert_sparse(self, depth: torch.Tensor, sparse: torch.Tensor) -> torch.Tensor:
         return torch.where(sparse > 0, sparse, depth) if self.replace_sparse else depth
@@ -69,15 +69,28 @@ class Propagation(nn.Module):
             depths.append(depth)
         return torch.stack(depths)
 
+    def neighbours(self, depth: torch.Tensor, K: torch.Tensor) -> tuple[Neighbours, torch.Tensor, torch.Tensor]:
+        """(neighbours, positions (N, H, W, 3), scale (N, H, W, 1)) with e_ij = (positions_j - positions_i) * scale_i."""
+        extent = float(self.radius * self.dilation)
+        if self.perception_3d:
+            points = backproject(depth, K)
+            # Neighbour indices carry no gradient (as in JAX: integer top-k); values below do.
+            with torch.no_grad():
+                nbrs = window_topk_neighbours(points, depth > 0, self.k, self.radius, self.dilation)
+            focal = 0.5 * (K[:, 0, 0] + K[:, 1, 1])
+            return nbrs, points, focal.view(-1, 1, 1, 1) / (depth.clamp(min=DEPTH_EPS) * extent)
+        n, height, width, _ = depth.shape
+        v, u = torch.meshgrid(torch.arange(height, dtype=depth.dtype, device=depth.device),
+                              torch.arange(width, dtype=depth.dtype, device=depth.device), indexing="ij")
+        grid = torch.stack([u, v, torch.zeros_like(u)], dim=-1).expand(n, -1, -1, -1)
+        nbrs = window_topk_neighbours(grid, torch.ones_like(depth), self.k, self.radius, self.dilation,
+                                      raster_ties=True)
+        return nbrs, grid, torch.full_like(depth, 1.0 / extent)
+
     def step(self, x: torch.Tensor, depth: torch.Tensor, sparse: torch.Tensor,
              K: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """One step: (x (N, H, W, C), depth (N, H, W, 1)) -> (x', depth')."""
-        points = backproject(depth, K)
-        # Neighbour indices carry no gradient (as in JAX: integer top-k); values below do.
-        with torch.no_grad():
-            nbrs = window_topk_neighbours(points, depth > 0, self.k, self.radius, self.dilation)
-        focal = 0.5 * (K[:, 0, 0] + K[:, 1, 1])
-        scale = focal.view(-1, 1, 1, 1) / (depth.clamp(min=DEPTH_EPS) * float(self.radius * self.dilation))
+        nbrs, points, scale = self.neighbours(depth, K)
         c = x.shape[-1]
         gathered = gather_neighbours(torch.cat([x, depth, points], dim=-1), nbrs.index)
         x_j, d_j, p_j = gathered[..., :c], gathered[..., c:c + 1], gathered[..., c + 1:]

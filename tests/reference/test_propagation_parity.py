@@ -39,6 +39,17 @@ def test_uniform_weights_ablation_matches_reference(torch):
     np.testing.assert_allclose(x, ref_x, rtol=0, atol=parity.RELATIVE_TOL * np.abs(ref_x).max())
 
 
+def test_2d_neighbour_ablation_matches_reference(torch):
+    from jaxdc.reference import parity
+
+    # Border pixels have ties at the k-th image distance; both sides resolve them in raster order.
+    config = ModelConfig(guidance_channels=8, mlp_hidden=16, perception_3d=False, propagation_steps=2)
+    (depths, grads), (ref_depths, ref_grads) = parity.case_propagation(parity.make_scene(2, 1, 24, 32), config)
+    np.testing.assert_allclose(depths, ref_depths, rtol=parity.RELATIVE_TOL)
+    for grad, ref_grad in zip(grads, ref_grads):
+        np.testing.assert_allclose(grad, ref_grad, rtol=0, atol=parity.RELATIVE_TOL * np.abs(ref_grad).max())
+
+
 def test_converter_maps_every_parameter(torch):
     from flax import nnx
 
