@@ -79,3 +79,23 @@ def test_complete_writes_depth_png_colour_map_and_point_cloud(demo, tmp_path, ca
               "--checkpoint", str(out / "run"), "--out", str(tmp_path)])
     assert exit_info.value.code == 1
     assert "16-bit" in capsys.readouterr().err
+
+
+def test_ablate_trains_every_variant_and_writes_tables_3_to_6(demo, tmp_path):
+    from jaxdc.eval.ablate import run_ablation
+    from jaxdc.eval.demo import SMOKE, demo_config
+
+    out, _ = demo
+    config = demo_config(str(out), SMOKE)
+    result = run_ablation(config, str(tmp_path))
+    assert sorted(result["variants"]) == ["full", "no_3d_perception", "no_attention", "no_geometry_consistency",
+                                          "sparse_200", "sparse_800"]
+    # Each sparsity variant trained with its own pose table (the pose stage reads that variant's points).
+    for points in (200, 800):
+        assert (out / "synthetic" / f"poses_train_uniform_{points}.npz").is_file()
+    networks = [e for e in result["ablation"]["results"] if e["kind"] == "network"]
+    assert len(networks) == 4 and all(e["num_images"] == 6 for e in networks)
+    rows = [str(row) for row in result["sparsity_table"]["rows"]]
+    assert all(any(f"Ours (trained on {points})" in row for row in rows) for points in (200, 500, 800)), rows
+    text = (tmp_path / "tables.md").read_text()
+    assert text.count("| full |") == 1 and "Ours (trained on 200)" in text and "Ours (trained on 800)" in text

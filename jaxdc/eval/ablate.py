@@ -7,8 +7,9 @@ Every variant is the given config with one change, the same seed and the same tr
 - sparsity (Table 5/6): trained with `eval.ablation_sparsity` points per image (synthetic: the
   `uniform_<N>` sparse variant; NYU: `data.num_sparse=N`; VOID: the sibling `void_<N>` folder) and
   evaluated at the same number of points. A variant equal to the full model is not trained twice.
-  All variants share the training split's pose table (it is computed from the dataset's default
-  sparse maps), so the study measures the network's sensitivity to its input sparsity.
+  The pose stage uses the sparse depth it is given, so each synthetic sparsity variant gets its own pose
+  table (`<root>/poses_<split>_uniform_<N>.npz`, computed when missing, as the pipeline requires); VOID
+  variants use their own folder's table; NYU variants share one (NYU draws its points per image).
 
 Each variant trains in `<out>/runs/<variant>` with resume on, so an interrupted study continues
 where it stopped. Output: `<out>/results.json` (both records) and `<out>/tables.md`.
@@ -44,7 +45,10 @@ def _sparsity_overrides(config: Config, points: int) -> tuple[str, ...]:
     from jaxdc.data.synth import DEFAULT_VARIANT
 
     variant = f"uniform_{points}"
-    return () if (data.sparse_variant or DEFAULT_VARIANT) == variant else (f"data.sparse_variant={variant}",)
+    if (data.sparse_variant or DEFAULT_VARIANT) == variant:
+        return ()
+    table = os.path.join(data.root, f"poses_{data.train_split}_{variant}.npz")
+    return (f"data.sparse_variant={variant}", f"data.pose_table={table}")
 
 
 def variant_configs(config: Config, out: str) -> tuple[dict[str, Config], dict[int, str]]:
@@ -80,9 +84,9 @@ def run_ablation(config: Config, out: str) -> dict:
     from jaxdc.train.loop import train
 
     os.makedirs(out, exist_ok=True)
-    _ensure_pose_table(config)
     configs, by_sparsity = variant_configs(config, out)
     for name, variant in configs.items():
+        _ensure_pose_table(variant)
         print(f"[ablate] training {name}", flush=True)
         train(variant, resume=True)
 
