@@ -106,9 +106,10 @@ def _inputs(height: int, width: int, channels: int, steps: int) -> dict:
 
 def _model_config(case: dict):
     from jaxdc.model.config import ModelConfig
+    blocks = {"propagation_row_blocks": case["row_blocks"]} if "row_blocks" in case else {}
     return ModelConfig(guidance_channels=case["channels"], mlp_hidden=case.get("hidden", 32),
                        propagation_steps=case["steps"], num_neighbours=case["k"],
-                       window_radius=case.get("radius", 3), remat=case.get("remat", False))
+                       window_radius=case.get("radius", 3), remat=case.get("remat", False), **blocks)
 
 
 def max_rss_mb() -> float:
@@ -185,10 +186,10 @@ def _jax_programs(case: dict, data: dict):
 def program_flops(case: dict, data: dict, per_edge: bool) -> dict:
     """FLOPs per mode of the JAX program (per_edge: the per-edge form, the maths torch runs) for case["steps"].
 
-    XLA's cost analysis counts the body of a loop (the propagation's lax.scan over steps) once, so this
-    lowers the one-step program and multiplies by T.
+    XLA's cost analysis counts the body of a loop once: this lowers the one-step program (the lax.scan over
+    steps) in one row block (the lax.map over blocks; the same maths) and multiplies by T.
     """
-    one_step = dict(case, steps=1, per_edge=per_edge)
+    one_step = dict(case, steps=1, per_edge=per_edge, row_blocks=1)
     programs = _jax_programs(one_step, dict(data, w=data["w"][:1]))
     return {mode: _cost_flops(fn.lower(*args)) * case["steps"] for mode, (fn, args) in programs.items()}
 
@@ -197,7 +198,8 @@ def run_case(case: dict) -> dict:
     """Measures one case in this process.
 
     case: impl ("jax" or "torch"), height, width, k, channels, steps, repeats, modes (subset of MODES);
-    optional warmup (untimed calls first, default 1), hidden (MLP width, 32), radius (window, 3), remat.
+    optional warmup (untimed calls first, default 1), hidden (MLP width, 32), radius (window, 3), remat,
+    row_blocks (ModelConfig.propagation_row_blocks; default: the ModelConfig default).
     """
     data = _inputs(case["height"], case["width"], case["channels"], case["steps"])
     pixels_iterations = case["height"] * case["width"] * case["steps"]

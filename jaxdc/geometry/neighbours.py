@@ -90,7 +90,9 @@ def _window_sq_distances(points: jnp.ndarray, is_valid: jnp.ndarray, offsets: np
     def one_offset(_, offset):
         zero = jnp.zeros((), jnp.int32)  # all start indices int32, also under jax_enable_x64
         shifted = lax.dynamic_slice(padded, (zero, zero, pad + offset[0], pad + offset[1]), planes.shape)
-        d2 = jnp.sum((shifted[:3] - planes[:3]) ** 2, axis=0)
+        diff = shifted[:3] - planes[:3]
+        # Written out rather than a reduce over the coordinate axis: ~7x faster on XLA's CPU backend.
+        d2 = diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2]
         return None, (d2, shifted[3] > 0)
 
     _, (d2, admissible) = lax.scan(one_offset, None, jnp.asarray(offsets))

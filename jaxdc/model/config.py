@@ -23,4 +23,6 @@ class ModelConfig:
     replace_sparse: bool = True  # re-insert the sparse measurements into every step's depth (d0 stays raw)
     scaffold: bool = False  # feed a classical interpolation of the sparse map and predict D0 as its correction
     remat: bool = False  # jax.checkpoint each propagation step (memory for 480x640 training)
-    propagation_row_blocks: int = 1  # edge work in row blocks (largest divisor of H <= this): edge memory / blocks
+    # Edge work in row blocks (largest divisor of H <= this): edge memory / blocks, and on CPU each block's
+    # edge tensors stay in cache (fwd+bwd 1.5x faster at 228x304 than 1 block); a GPU may prefer 1.
+    propagation_row_blocks: int = 12

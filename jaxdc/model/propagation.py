@@ -157,9 +157,13 @@ class Propagation(nnx.Module):
         return x_new, self._insert_sparse(d_new, sparse)
 
     @staticmethod
-    def _mix_depth(beta: jax.Array, d_i: jax.Array, d_j: jax.Array) -> jax.Array:
-        """Depth update beta_ii d_i + sum_j beta_ij d_j: beta (..., 1 + k), d_i (..., 1), d_j (..., k, 1)."""
-        return beta[..., 0:1] * d_i + jnp.sum(beta[..., 1:, None] * d_j, axis=-2)
+    def _mix(beta: jax.Array, v_i: jax.Array, v_j: jax.Array) -> jax.Array:
+        """beta_ii v_i + sum_j beta_ij v_j: beta (..., 1 + k), v_i (..., F), v_j (..., k, F) -> (..., F).
+
+        The sum over j is an einsum (a dot_general): XLA's CPU backend runs it ~30x faster than the
+        multiply-and-reduce over the k axis, in the forward and the backward pass alike.
+        """
+        return beta[..., 0:1] * v_i + jnp.einsum("...k,...kf->...f", beta[..., 1:], v_j)
 
     def _step_per_edge(self, x, depth, index, valid, positions, scale):
         """Reference form: gather x_j, concatenate the edge inputs, run psi and phi on every edge."""
@@ -177,8 +181,7 @@ class Propagation(nnx.Module):
         beta = self._weights(logits, valid)
         phi_self = self.phi(jnp.concatenate([x, zeros_x, zeros_e], axis=-1))
         phi_edge = self.phi(jnp.concatenate([x_i, x_j - x_i, e], axis=-1))
-        x_new = beta[..., 0:1] * phi_self + jnp.sum(beta[..., 1:, None] * phi_edge, axis=-2)
-        return x_new, self._mix_depth(beta, depth, d_j)
+        return self._mix(beta, phi_self, phi_edge), self._mix(beta, depth, d_j)
 
     def _step_efficient(self, x, depth, index, valid, positions, scale):
         """Split first layers into per-pixel projections, gather those; last phi layer after the sum.
@@ -218,8 +221,7 @@ class Propagation(nnx.Module):
             beta = self._weights(logits, valid)
             self_hidden = self.phi.hidden(own_phi + table_i[..., :h])  # phi(x_i || 0 || 0) = (W_a - W_b + W_b) x_i
             edge_hidden = self.phi.hidden(own_phi[..., None, :] + gathered[..., :h] + e @ phi_e)
-            pooled = beta[..., 0:1] * self_hidden + jnp.sum(beta[..., 1:, None] * edge_hidden, axis=-2)
-            return self.phi.last(pooled), self._mix_depth(beta, depth, d_j)
+            return self.phi.last(self._mix(beta, self_hidden, edge_hidden)), self._mix(beta, depth, d_j)
 
         rows = (index, valid, positions, scale, depth, jnp.concatenate(own, axis=-1), table)
         blocks = _row_blocks(depth.shape[1], self.row_blocks)
