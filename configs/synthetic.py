@@ -11,6 +11,8 @@ demo's data (6 scenes x 20 frames at 96x128, 150 steps; see README "Results on t
 - 20 % of the sparse points hidden from the network each step and kept as targets, so the sparse
   term supervises propagation where there is no measurement;
 - learning rate 1e-3 (1e-4 learns too little in a few hundred steps).
+Like every config it keeps the DataConfig default of no zoom augmentation (a zoom thins the sparse points
+in the crop, and the network then over-corrects the denser test input; README "Results").
 """
 
 from jaxdc.config import Config

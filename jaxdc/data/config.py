@@ -17,7 +17,9 @@ class DataConfig:
     pose_table: str = ""  # pose table joined to training samples ("" = <root>/poses_train.npz)
     train_split: str = "train"  # split the training iterator reads
     augment: bool = True  # random crop / flip / scale and colour jitter on training samples
-    scale_range: tuple[float, float] = (1.0, 1.2)  # random resize factor range (raised to cover the crop)
+    # Random resize factor range (raised to cover the crop). Default no zoom: a zoom by s leaves ~1/s^2 of the
+    # sparse points in the crop, and a network trained on sparser inputs than it is tested with over-corrects.
+    scale_range: tuple[float, float] = (1.0, 1.0)
     flip_prob: float = 0.5  # probability of a horizontal flip (mirrors K and the relative poses too)
     brightness: float = 0.2  # brightness factor drawn from [1 - b, 1 + b], the same for all frames of a sample
     contrast: float = 0.2  # contrast factor drawn from [1 - c, 1 + c]

@@ -44,9 +44,11 @@ class DemoPlan:
     figure_images: int  # test images shown in the qualitative figure
 
 
-# Training length: one step of configs/synthetic.py (batch 4, 96x128) costs about 1.5 CPU-seconds, so
-# 300 steps fit the 15-minute budget on 2 cores next to rendering, poses and evaluation.
-FULL = DemoPlan(scenes=6, test_scenes=1, frames=20, height=96, width=128, figure_images=4,
+# Many short sequences rather than a few long ones: 25 training rooms generalise to unseen ones, and 5
+# held-out rooms (40 images) make the test mean less dependent on one room's layout. Training length:
+# one step of configs/synthetic.py (batch 4, 96x128) takes about 0.9 s on 2 cores, so 300 steps fit the
+# 15-minute budget next to rendering, poses and evaluation.
+FULL = DemoPlan(scenes=30, test_scenes=5, frames=8, height=96, width=128, figure_images=4,
                 overrides=("train.num_steps=300", "train.checkpoint_every=100"))
 SMOKE = DemoPlan(scenes=2, test_scenes=1, frames=6, height=32, width=48, figure_images=2, overrides=(
     "data.height=32", "data.width=48", "train.num_steps=2", "train.batch_size=2", "train.log_every=1",
