@@ -6,8 +6,8 @@ tests (tests/reference/) and `jaxdc bench --parity` judge exactly the same compu
 turns them into `Comparison` rows with the tolerances of issue 7:
 
 - elementwise ops (back-projection, warp): max |jax - torch| <= 1e-5;
-- losses, their gradients w.r.t. depth, one propagation step, T-step propagation, metrics: relative error
-  max |jax - torch| / max |torch| <= 1e-4;
+- losses, their gradients w.r.t. depth, one propagation step, T-step propagation, the encoder-decoder's
+  outputs, metrics: relative error max |jax - torch| / max |torch| <= 1e-4;
 - neighbour sets: the fraction of pixels whose set of chosen neighbours differs, near ties aside (0 expected;
   `near_tie_pixels` finds the pixels where float32 rounding may pick either of two candidates).
 
@@ -31,11 +31,14 @@ from flax import nnx
 from jaxdc import geometry, losses
 from jaxdc.eval import metrics as jax_metrics
 from jaxdc.model.config import ModelConfig
+from jaxdc.model.encoder_decoder import EncoderDecoder
 from jaxdc.model.propagation import Propagation
+from jaxdc.model.scaffold import scaffold_depth
 from jaxdc.reference import geometry as ref_geometry
 from jaxdc.reference import losses as ref_losses
 from jaxdc.reference import metrics as ref_metrics
-from jaxdc.reference.convert import load_propagation
+from jaxdc.reference.convert import load_parameters
+from jaxdc.reference.encoder_decoder import EncoderDecoder as RefEncoderDecoder
 from jaxdc.reference.propagation import Propagation as RefPropagation
 from jaxdc.reference.scene import crop_scene, make_scene
 
@@ -189,7 +192,30 @@ def make_propagation(config: ModelConfig, seed: int = 0) -> tuple[Propagation, R
     for path, leaf in nnx.to_flat_state(nnx.state(module, nnx.Param)):
         if path[-1] == "bias":
             leaf[...] = jnp.asarray(rng.normal(0, 0.1, leaf[...].shape), jnp.float32)
-    return module, load_propagation(RefPropagation.from_config(config), module)
+    return module, load_parameters(RefPropagation.from_config(config), module)
+
+
+def case_encoder_decoder(scene: dict, config: ModelConfig, seed: int = 0):
+    """(d0, guidance) of the JAX encoder-decoder and of its torch reference with the same parameters.
+
+    Every parameter is redrawn at random (the zero-initialised D0 head and the unit GroupNorm scales
+    included), so every layer matters to the outputs. The scaffold input, when the config uses one, is
+    the JAX scaffold of the scene's sparse map (the same array for both).
+    """
+    module = EncoderDecoder(config, rngs=nnx.Rngs(seed))
+    rng = np.random.default_rng(seed)
+    for _, leaf in nnx.to_flat_state(nnx.state(module, nnx.Param)):
+        shape = leaf[...].shape
+        fan_in = max(1, int(np.prod(shape[:-1])))
+        leaf[...] = jnp.asarray(rng.normal(0, 1 / math.sqrt(fan_in), shape), jnp.float32)
+    reference = load_parameters(RefEncoderDecoder(config), module)
+    rgb, sparse = scene["rgb"], scene["sparse"]
+    scaffold = np.asarray(scaffold_depth(jnp.asarray(sparse))) if config.scaffold else None
+    inputs = (rgb, sparse) + ((scaffold,) if config.scaffold else ())
+    ours = nnx.jit(lambda m, *a: m(*a))(module, *(jnp.asarray(a) for a in inputs))
+    with torch.no_grad():
+        theirs = reference(*(_t(a) for a in inputs))
+    return tuple(np.asarray(x) for x in ours), tuple(x.numpy() for x in theirs)
 
 
 def propagation_inputs(scene: dict, channels: int, seed: int = 0) -> tuple[np.ndarray, ...]:
@@ -278,6 +304,10 @@ def run_parity(height: int, width: int, seed: int = 0, batch: int = 1) -> list[C
         form = "per-edge" if per_edge else "efficient"
         rows.append(Comparison(f"propagation step ({form}) features", "relative", relative(x, ref_x), RELATIVE_TOL))
         rows.append(Comparison(f"propagation step ({form}) depth", "relative", relative(d, ref_d), RELATIVE_TOL))
+    (d0, guidance), (ref_d0, ref_guidance) = case_encoder_decoder(steep, dataclasses.replace(model_config,
+                                                                                         scaffold=True))
+    rows.append(Comparison("encoder-decoder D0", "relative", relative(d0, ref_d0), RELATIVE_TOL))
+    rows.append(Comparison("encoder-decoder guidance", "relative", relative(guidance, ref_guidance), RELATIVE_TOL))
     ablation = dataclasses.replace(model_config, perception_3d=False)
     (x, d), (ref_x, ref_d) = case_propagation_step(gentle, ablation)
     rows.append(Comparison("propagation step (2-D neighbours ablation) depth", "relative", relative(d, ref_d),
