@@ -44,7 +44,7 @@ class DemoPlan:
     figure_images: int  # test images shown in the qualitative figure
 
 
-# Many short sequences rather than a few long ones: 25 training rooms generalise to unseen ones, and 5
+# Many short sequences rather than a few long ones: 25 training rooms rather than 5 to learn from, and 5
 # held-out rooms (40 images) make the test mean less dependent on one room's layout. Training length:
 # one step of configs/synthetic.py (batch 4, 96x128) takes about 0.9 s on 2 cores, so 300 steps fit the
 # 15-minute budget next to rendering, poses and evaluation.
