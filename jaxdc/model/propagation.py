@@ -186,44 +186,52 @@ class Propagation(nnx.Module):
     def _step_efficient(self, x, depth, index, valid, positions, scale):
         """Split first layers into per-pixel projections, gather those; last phi layer after the sum.
 
-        The per-edge part runs in `row_blocks` blocks of image rows (lax.map, each block a jax.checkpoint),
-        so the (N, H, W, k, hidden) edge tensors exist for one block at a time.
+        The per-pixel own terms and the per-edge part run in `row_blocks` blocks of image rows (lax.map, each
+        block a jax.checkpoint), so the (N, H, W, k, hidden) edge tensors exist for one block at a time.
         """
         phi_a, phi_b, phi_e = self.phi.split_first()
-        psi_e = None
-        # Per-pixel projections: `own` are the x_i parts; `table` holds what a pixel contributes as a
-        # neighbour (the W_b x_j parts, its depth and position) and is gathered per edge.
-        own = [x @ (phi_a - phi_b) + self.phi.first.bias[...]]
-        table = [x @ phi_b]
+        phi_bias = self.phi.first.bias[...]
+        # What a pixel contributes as a neighbour (W_b x, its depth and position) is projected once for the
+        # whole image and gathered per edge, one table per consumer, so that the gradients reach their
+        # scatters without a concatenation. A pixel's own terms are projected inside its row block: there
+        # their weight gradient is a small dot on data in cache, where on the whole image XLA's CPU backend
+        # spent longer transposing the gradient for that dot than on the dot (both choices measured).
+        neighbour_w, own_w, own_b = [phi_b], [phi_a - phi_b, phi_a], [phi_bias, phi_bias]
         if self.psi is not None:
             psi_a, psi_b, psi_e = self.psi.split_first()
-            own.append(x @ psi_a + self.psi.first.bias[...])
-            table.append(x @ psi_b)
+            psi_bias = self.psi.first.bias[...]
+            neighbour_w.append(psi_b)
+            own_w += [psi_a, psi_a + psi_b]
+            own_b += [psi_bias, psi_bias]
+        own_w, own_b = jnp.concatenate(own_w, axis=-1), jnp.concatenate(own_b)  # (C, 2h or 4h)
         h = phi_a.shape[-1]
-        table = jnp.concatenate(table + [depth, positions], axis=-1)  # (N, H, W, G)
-        flat_table = table.reshape(table.shape[0], -1, table.shape[-1])
+        # [W_b^phi x, (W_b^psi x,) [depth, position]], each (N, H * W, F)
+        tables = [x @ w for w in neighbour_w] + [jnp.concatenate([depth, positions], axis=-1)]
+        flat_tables = [t.reshape(t.shape[0], -1, t.shape[-1]) for t in tables]
 
         def block(rows):
-            index, valid, positions, scale, depth, own, table_i = rows
+            index, valid, positions, scale, depth, x = rows
             n = index.shape[0]
-            gathered = jnp.take_along_axis(flat_table, index.reshape(n, -1, 1), axis=1)
-            gathered = gathered.reshape(index.shape + (flat_table.shape[-1],))
-            d_j = gathered[..., -1 - POSITION_DIMS:-POSITION_DIMS]
-            e = (gathered[..., -POSITION_DIMS:] - positions[..., None, :]) * scale[..., None, :]
-            own_phi, own_psi = own[..., :h], own[..., h:]
+            flat_index = index.reshape(n, -1, 1)
+            gathered = [jnp.take_along_axis(t, flat_index, axis=1).reshape(index.shape + t.shape[-1:])
+                        for t in flat_tables]
+            d_j = gathered[-1][..., :1]
+            e = (gathered[-1][..., 1:] - positions[..., None, :]) * scale[..., None, :]
+            # own[..., :h]: phi's (W_a - W_b) x_i + b; own[..., h:2h]: phi's self edge W [x_i; 0; 0] + b; psi's
+            # two follow: W_a x_i + b, and the self edge W [x_i; x_i; 0] + b = (W_a + W_b) x_i + b.
+            own = x @ own_w + own_b
             logits = None
             if self.psi is not None:
-                self_first = own_psi + table_i[..., h:2 * h]  # psi(x_i || x_i || 0)
-                edge_first = own_psi[..., None, :] + gathered[..., h:2 * h] + e @ psi_e
-                self_logit = self.psi.last(self.psi.hidden(self_first))
+                edge_first = own[..., None, 2 * h:3 * h] + gathered[1] + e @ psi_e
+                self_logit = self.psi.last(self.psi.hidden(own[..., 3 * h:]))
                 edge_logit = self.psi.last(self.psi.hidden(edge_first))[..., 0]
                 logits = jnp.concatenate([self_logit, edge_logit], axis=-1)
             beta = self._weights(logits, valid)
-            self_hidden = self.phi.hidden(own_phi + table_i[..., :h])  # phi(x_i || 0 || 0) = (W_a - W_b + W_b) x_i
-            edge_hidden = self.phi.hidden(own_phi[..., None, :] + gathered[..., :h] + e @ phi_e)
+            self_hidden = self.phi.hidden(own[..., h:2 * h])
+            edge_hidden = self.phi.hidden(own[..., None, :h] + gathered[0] + e @ phi_e)
             return self.phi.last(self._mix(beta, self_hidden, edge_hidden)), self._mix(beta, depth, d_j)
 
-        rows = (index, valid, positions, scale, depth, jnp.concatenate(own, axis=-1), table)
+        rows = (index, valid, positions, scale, depth, x)
         blocks = _row_blocks(depth.shape[1], self.row_blocks)
         if blocks == 1:
             return block(rows)
