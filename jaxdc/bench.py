@@ -186,12 +186,21 @@ def _jax_programs(case: dict, data: dict):
 def program_flops(case: dict, data: dict, per_edge: bool) -> dict:
     """FLOPs per mode of the JAX program (per_edge: the per-edge form, the maths torch runs) for case["steps"].
 
-    XLA's cost analysis counts the body of a loop once: this lowers the one-step program (the lax.scan over
-    steps) in one row block (the lax.map over blocks; the same maths) and multiplies by T.
+    XLA's cost analysis counts the body of a loop once. The propagation runs T - 1 steps in a lax.scan and the
+    last step on its own (without its dead feature update), so this lowers the one- and two-step programs
+    in one row block (the lax.map over blocks; the same maths), which have no loop over steps, and
+    extrapolates: flops(T) = flops(2) + (T - 2) * (flops(2) - flops(1)).
     """
-    one_step = dict(case, steps=1, per_edge=per_edge, row_blocks=1)
-    programs = _jax_programs(one_step, dict(data, w=data["w"][:1]))
-    return {mode: _cost_flops(fn.lower(*args)) * case["steps"] for mode, (fn, args) in programs.items()}
+    def count(steps: int) -> dict:
+        programs = _jax_programs(dict(case, steps=steps, per_edge=per_edge, row_blocks=1),
+                                 dict(data, w=data["w"][:steps]))
+        return {mode: _cost_flops(fn.lower(*args)) for mode, (fn, args) in programs.items()}
+
+    one = count(1)
+    if case["steps"] == 1:
+        return one
+    two = count(2)
+    return {mode: two[mode] + (case["steps"] - 2) * (two[mode] - one[mode]) for mode in one}
 
 
 def run_case(case: dict) -> dict:

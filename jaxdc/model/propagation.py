@@ -101,8 +101,11 @@ class Propagation(nnx.Module):
           (T, N, H, W, 1) float32 depth after each step.
         """
         depth = self._insert_sparse(depth, sparse)
-        # One traced step body under lax.scan (compile time independent of T); the module is rebuilt from
-        # its state inside the body, which works both under nnx transforms and after nnx.split/merge.
+        # The step body is traced twice, for a lax.scan over the first T - 1 steps and for the last step
+        # (compile time independent of T). Only depths are returned, so the last step's new features are
+        # dead code: called on its own rather than as a scan iteration, its phi branch is dropped, in the
+        # forward and the backward pass. The module is rebuilt from its state inside the body, which works
+        # both under nnx transforms and after nnx.split/merge.
         graphdef, state = nnx.split(self)
 
         def body(carry: tuple[jax.Array, jax.Array], _) -> tuple[tuple[jax.Array, jax.Array], jax.Array]:
@@ -111,8 +114,12 @@ class Propagation(nnx.Module):
 
         if self.remat:
             body = jax.checkpoint(body)
-        _, depths = jax.lax.scan(body, (guidance, depth), None, length=self.steps)
-        return depths
+        carry, depths = (guidance, depth), []
+        if self.steps > 1:
+            carry, scanned = jax.lax.scan(body, carry, None, length=self.steps - 1)
+            depths = [scanned]
+        _, last = body(carry, None)
+        return jnp.concatenate(depths + [last[None]])
 
     def _insert_sparse(self, depth: jax.Array, sparse: jax.Array) -> jax.Array:
         return jnp.where(sparse > 0, sparse, depth) if self.replace_sparse else depth
@@ -186,16 +193,15 @@ class Propagation(nnx.Module):
     def _step_efficient(self, x, depth, index, valid, positions, scale):
         """Split first layers into per-pixel projections, gather those; last phi layer after the sum.
 
-        The per-pixel own terms and the per-edge part run in `row_blocks` blocks of image rows (lax.map, each
-        block a jax.checkpoint), so the (N, H, W, k, hidden) edge tensors exist for one block at a time.
+        The per-edge part runs in `row_blocks` blocks of image rows (lax.map, each block a jax.checkpoint),
+        so the (N, H, W, k, hidden) edge tensors exist for one block at a time.
         """
         phi_a, phi_b, phi_e = self.phi.split_first()
         phi_bias = self.phi.first.bias[...]
-        # What a pixel contributes as a neighbour (W_b x, its depth and position) is projected once for the
-        # whole image and gathered per edge, one table per consumer, so that the gradients reach their
-        # scatters without a concatenation. A pixel's own terms are projected inside its row block: there
-        # their weight gradient is a small dot on data in cache, where on the whole image XLA's CPU backend
-        # spent longer transposing the gradient for that dot than on the dot (both choices measured).
+        # What a pixel contributes as a neighbour (W_b x_j, its depth and position) is projected once for the
+        # whole image and gathered per edge. A pixel's own terms are projected inside its row block, where
+        # their weight gradient is a small dot on data in cache (on the whole image, XLA's CPU backend
+        # spends more time transposing the gradient for that dot than on the dot).
         neighbour_w, own_w, own_b = [phi_b], [phi_a - phi_b, phi_a], [phi_bias, phi_bias]
         if self.psi is not None:
             psi_a, psi_b, psi_e = self.psi.split_first()
@@ -203,11 +209,11 @@ class Propagation(nnx.Module):
             neighbour_w.append(psi_b)
             own_w += [psi_a, psi_a + psi_b]
             own_b += [psi_bias, psi_bias]
-        own_w, own_b = jnp.concatenate(own_w, axis=-1), jnp.concatenate(own_b)  # (C, 2h or 4h)
+        own_w, own_b = jnp.concatenate(own_w, axis=-1), jnp.concatenate(own_b)
         h = phi_a.shape[-1]
-        # [W_b^phi x, (W_b^psi x,) [depth, position]], each (N, H * W, F)
+        # Gathered per edge as separate tables, so the gradients need no concatenation before their scatters.
         tables = [x @ w for w in neighbour_w] + [jnp.concatenate([depth, positions], axis=-1)]
-        flat_tables = [t.reshape(t.shape[0], -1, t.shape[-1]) for t in tables]
+        flat_tables = [t.reshape(t.shape[0], -1, t.shape[-1]) for t in tables]  # (N, H * W, F)
 
         def block(rows):
             index, valid, positions, scale, depth, x = rows
