@@ -1,19 +1,21 @@
 """Propagation throughput: JAX (efficient form) vs the per-edge PyTorch reference, side by side in one run.
 
     python benchmarks/bench_propagation.py [--out benchmarks/results] [--quick] [--impls jax,torch]
-        [--sweep-size 60x80] [--no-sweeps] [--no-breakdown] [--mem-budget-mb 8000]
+        [--sweep-size 60x80] [--no-sweeps] [--no-breakdown] [--mem-budget-mb 8000] [--rounds N]
 
 Cases (batch 1; k = 8, C = 32, T = 6 unless a sweep changes one of them):
   sizes : 120x160, 228x304 (NYU crop), 480x640; forward and forward+backward; both implementations;
   sweeps: k in {4, 8, 16}, C in {16, 32, 64}, T in {2, 6, 12} at --sweep-size (default 60x80, to keep the
           run short on 2 cores: per-pixel costs are what the sweeps show), forward+backward;
   parts : one step at 228x304 split into neighbour search, gathers and the rest (MLPs, softmax, sums).
-Every case runs in its own process (see jaxdc.bench). A case whose peak memory, extrapolated linearly in
+Every case and mode runs in its own process (see jaxdc.bench), so that neither one mode's allocator state
+nor its memory high-water mark carries into the other's numbers. A case whose peak memory, extrapolated linearly in
 pixels from the 120x160 row of the same implementation and mode, exceeds --mem-budget-mb is skipped and
 says so (the per-edge torch backward at 480x640 needs tens of GB); JAX forward+backward at 480x640 runs
 with per-step rematerialisation (ModelConfig.remat), the switch the model provides for that size.
-Repeats: 3 timed calls after a warm-up call at 120x160, 2 at 228x304, 1 without warm-up at 480x640, 2 after
-a warm-up in the sweeps (--quick: sizes 120x160 and 228x304 only, no sweeps).
+Repeats: 5 timed calls after a warm-up call at 120x160 and 228x304 (the target size), 1 without warm-up at
+480x640, 2 after a warm-up in the sweeps. At 228x304 each implementation is measured twice, alternating
+(JAX, torch, JAX, torch), and the 10 calls pooled (--quick: sizes 120x160 and 228x304 only, no sweeps).
 
 Writes propagation.json (everything measured) and propagation.md (tables) to --out.
 """
@@ -29,8 +31,9 @@ import time
 from jaxdc import bench
 
 SIZES = ((120, 160), (228, 304), (480, 640))
-REPEATS = {(120, 160): 3, (228, 304): 2, (480, 640): 1}  # timed calls per size
+REPEATS = {(120, 160): 5, (228, 304): 5, (480, 640): 1}  # timed calls per size
 WARMUP = {(120, 160): 1, (228, 304): 1, (480, 640): 0}  # untimed calls first (a 480x640 call takes minutes)
+ROUNDS = {(120, 160): 1, (228, 304): 2, (480, 640): 1}  # measurements per implementation, alternated
 SWEEPS = {"k": (4, 8, 16), "channels": (16, 32, 64), "steps": (2, 6, 12)}
 
 
@@ -55,8 +58,26 @@ def _modes_within_budget(case: dict, reference: dict, budget_mb: float) -> tuple
     return keep, skipped
 
 
-def run_cases(cases: list[dict], budget_mb: float, references: dict) -> list[dict]:
-    results = []
+def _measure_modes(case: dict, modes: list[str], label: str) -> dict:
+    """One measurement of `case`: each mode in its own process, merged into one result."""
+    _log(f"{label} {modes}{' remat' if case.get('remat') else ''} ...")
+    per_mode = {mode: bench.run_case_subprocess(dict(case, modes=[mode])) for mode in modes}
+    measured = {mode: r for mode, r in per_mode.items() if "error" not in r}
+    if not measured:
+        result = dict(per_mode[modes[0]], error="; ".join(r["error"] for r in per_mode.values()))
+        _log(f"{label}: {result['error']}")
+        return result
+    result = dict(next(iter(measured.values())), modes={m: r["modes"][m] for m, r in measured.items()})
+    result["failed_modes"] = {mode: f"failed: {r['error']}" for mode, r in per_mode.items() if "error" in r}
+    result["load_average_after"] = os.getloadavg()
+    _log(label + ": " + ", ".join(f"{m} {r['median_s']:.3f} s" for m, r in result["modes"].items()))
+    return result
+
+
+def run_cases(cases: list[dict], budget_mb: float, references: dict, rounds: int = 1) -> list[dict]:
+    """Measures `cases` (the implementations of one point) `rounds` times, alternating them, and pools each
+    case's rounds: drifts of a shared machine then weigh on every implementation alike."""
+    plans = []
     for case in cases:
         modes, skipped = _modes_within_budget(case, references.get(case["impl"]), budget_mb)
         if case["impl"] == "jax" and skipped:
@@ -64,18 +85,26 @@ def run_cases(cases: list[dict], budget_mb: float, references: dict) -> list[dic
             case, modes, skipped = dict(case, remat=True), list(case["modes"]), {}
         label = f"{case['impl']} {case['height']}x{case['width']} k={case['k']} C={case['channels']} T={case['steps']}"
         if not modes:
-            results.append(dict(case, modes={}, skipped_modes=skipped))
             _log(f"{label}: skipped ({skipped})")
-            continue
-        _log(f"{label} {modes}{' remat' if case.get('remat') else ''} ...")
-        result = bench.run_case_subprocess(dict(case, modes=modes))
-        result["skipped_modes"] = skipped
-        result["load_average_after"] = os.getloadavg()
-        results.append(result)
-        if "error" in result:
-            _log(f"{label}: {result['error']}")
+        plans.append((case, modes, skipped, label))
+    measured = [[] for _ in plans]
+    for _ in range(rounds):
+        for done, (case, modes, _, label) in zip(measured, plans):
+            if modes:
+                done.append(_measure_modes(case, modes, label))
+    results = []
+    for done, (case, modes, skipped, _) in zip(measured, plans):
+        failed = [r for r in done if "error" in r]
+        if not modes:
+            result = dict(case, modes={})
+        elif failed:
+            result = failed[0]
         else:
-            _log(label + ": " + ", ".join(f"{m} {r['median_s']:.3f} s" for m, r in result["modes"].items()))
+            result = bench.pool_rounds(done)
+            for r in done:
+                skipped.update(r["failed_modes"])
+        result["skipped_modes"] = skipped
+        results.append(result)
     return results
 
 
@@ -118,6 +147,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--mem-budget-mb", type=float, default=8000.0,
                         help="skip cases predicted to need more memory than this (MB)")
     parser.add_argument("--impls", default="jax,torch", help="comma-separated: jax, torch")
+    parser.add_argument("--rounds", type=int, default=None,
+                        help="alternated measurements per implementation at every size (default: 2 at 228x304, else 1)")
     parser.add_argument("--no-breakdown", action="store_true", help="skip the per-part timing of one step")
     parser.add_argument("--torch-device", default="cpu", help="device of the torch reference (cpu or cuda)")
     parser.add_argument("--render", metavar="JSON", default=None,
@@ -144,7 +175,8 @@ def main(argv: list[str] | None = None) -> int:
     for height, width in sizes:
         cases = [dict(base, impl=impl, height=height, width=width, repeats=REPEATS[(height, width)],
                       warmup=WARMUP[(height, width)]) for impl in impls]
-        measured = run_cases(cases, args.mem_budget_mb, references)
+        rounds = args.rounds or ROUNDS[(height, width)]
+        measured = run_cases(cases, args.mem_budget_mb, references, rounds=rounds)
         for r in measured:
             references.setdefault(r["impl"], r)  # the smallest size is every later size's memory reference
         results += measured
@@ -174,6 +206,13 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _rounds_note(results: list[dict]) -> str:
+    """Which rows pool several alternated measurements (empty when none do)."""
+    pooled = sorted({(r["height"], r["width"], r["rounds"]) for r in results if r.get("rounds", 1) > 1})
+    return "".join(f"At {h}x{w} each implementation was measured in {n} alternated rounds (JAX, torch, ...); "
+                   "the rows pool their timed calls. " for h, w, n in pooled).strip()
+
+
 def render(report: dict) -> str:
     """The Markdown of a results report (also `--render results.json` to redo it from a saved run)."""
     results, sweeps, parts = report["sizes"], report["sweeps"], report["breakdown_228x304"]
@@ -182,7 +221,7 @@ def render(report: dict) -> str:
         "# Propagation throughput: JAX vs PyTorch reference",
         bench.machine_markdown(report["machine"], peak) + f" Load average at the end "
         f"{tuple(round(v, 1) for v in report['load_average_at_end'])}; total wall {report['wall_s'] / 60:.1f} min.",
-        "## Sizes (k=8, C=32, T=6)", bench.case_markdown(results, peak["peak_gflops"]),
+        "## Sizes (k=8, C=32, T=6)", bench.case_markdown(results, peak["peak_gflops"]), _rounds_note(results),
         "## Speed-up (torch median / JAX median, same run)", bench.speedup_markdown(bench.speedups(results + sweeps)),
         "## Memory per pixel (linear growth = constant KB/pixel)", memory_markdown(results),
         sweeps and f"## Sweeps at {report.get('sweep_size', '60x80')}, forward+backward",

@@ -13,10 +13,12 @@ Per mode it reports the median wall time over `repeats` calls after `warmup` (de
 mega-pixel-iterations per second (H * W * T / 1e6 / median), the JAX compile time (separately; never inside
 the timings), the peak resident memory during the calls above the level before them (`PeakRss`), XLA's
 temporary buffer size for JAX (`compiled.memory_analysis()`), and
-the FLOPs XLA's cost analysis counts for the one-step program times T (`program_flops`; for torch: the
-count of the JAX per-edge form, the same maths torch executes) with the achieved GFLOP/s and its fraction of a float32 matmul peak measured
-in the same run (`matmul_peak`). XLA's count covers the dots and elementwise arithmetic; gathers, scatters
-and top-k move data and count (almost) nothing, so the fraction is a lower bound of the hardware use.
+the FLOPs XLA's cost analysis counts, extrapolated over the T steps from the one- and two-step programs
+(`program_flops`; for torch: the count of the JAX per-edge form, the same maths, less the last step's
+unused feature update that torch also computes), with the achieved GFLOP/s and its fraction of a float32
+matmul peak measured in the same run (`matmul_peak`). XLA's count covers the dots and elementwise
+arithmetic; gathers, scatters and top-k move data and count (almost) nothing, so the fraction is a lower
+bound of the hardware use.
 """
 
 from __future__ import annotations
@@ -227,7 +229,7 @@ def run_case(case: dict) -> dict:
             memory = compiled.memory_analysis()
             runners[mode] = (lambda c=compiled, a=args: jax.block_until_ready(c(*a)), compile_s,
                              flops[mode], memory.temp_size_in_bytes / 2 ** 20 if memory else None)
-        flops_source = "xla cost analysis of the one-step efficient form, times T"
+        flops_source = "xla cost analysis of the efficient form (`program_flops`)"
     else:
         import torch
 
@@ -254,7 +256,7 @@ def run_case(case: dict) -> dict:
         flops = program_flops(case, data, per_edge=True)
         runners = {mode: ({"forward": forward, "forward_backward": forward_backward}[mode], None, flops[mode], None)
                    for mode in case["modes"]}
-        flops_source = "xla cost analysis of the one-step JAX per-edge form (same maths), times T"
+        flops_source = "xla cost analysis of the JAX per-edge form, the same maths (`program_flops`)"
     for mode in case["modes"]:
         fn, compile_s, flops, temp_mb = runners[mode]
         cuda_before = _cuda_reset_peak(case)
@@ -270,6 +272,23 @@ def run_case(case: dict) -> dict:
     result["flops_source"] = flops_source
     result["max_rss_mb"] = max_rss_mb()  # whole process, compilation included
     return result
+
+
+def pool_rounds(rounds: list[dict]) -> dict:
+    """One result from several `run_case` results of the same case (e.g. measured alternately with another
+    implementation): the timed calls pooled, medians and rates recomputed, memory the largest seen."""
+    first = rounds[0]
+    pixels_iterations = first["height"] * first["width"] * first["steps"]
+    pooled = dict(first, modes={}, rounds=len(rounds))
+    for mode, entry in first["modes"].items():
+        entries = [r["modes"][mode] for r in rounds]
+        times = [t for e in entries for t in e["times_s"]]
+        median = float(np.median(times))
+        peaks = {key: max((e[key] for e in entries if e[key] is not None), default=None)
+                 for key in ("peak_rss_increase_mb", "torch_cuda_peak_increase_mb")}
+        pooled["modes"][mode] = dict(entry, times_s=times, median_s=median, gflops_achieved=entry["gflop"] / median,
+                                     mpix_iter_per_s=pixels_iterations / 1e6 / median, **peaks)
+    return pooled
 
 
 def _cuda_reset_peak(case: dict) -> float | None:
@@ -331,7 +350,8 @@ def breakdown(height: int, width: int, repeats: int = 3, k: int = 8, channels: i
     x, d, s, K = (jnp.asarray(data[key]) for key in ("guidance", "depth", "sparse", "K"))
     index = module.neighbours(d, K)[0]
     hidden = module.phi.first.kernel.shape[-1]
-    # The efficient step gathers [W_b x (phi), W_b x (psi), depth, position]: 2 * hidden + 4 channels.
+    # The efficient step gathers 2 * hidden + 4 channels per edge, from three tables (W_b x of phi, of psi,
+    # and [depth, position]); timed here as one table of that width.
     table = jnp.asarray(np.random.default_rng(0).normal(size=(1, height, width, 2 * hidden + 4)), jnp.float32)
 
     def step(p, x, d):

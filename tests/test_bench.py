@@ -27,3 +27,21 @@ def test_flops_count_every_step_and_every_row_block():
         step = raw[2][mode] - raw[1][mode]
         assert step > raw[1][mode] > 0
         assert counted[mode] == pytest.approx(raw[1][mode] + 2 * step, rel=1e-6)
+
+
+def test_pool_rounds_pools_calls_and_recomputes_rates():
+    def measured(times, rss):
+        entry = {"times_s": times, "median_s": float(sorted(times)[len(times) // 2]), "gflop": 6.0,
+                 "gflops_achieved": 0.0, "mpix_iter_per_s": 0.0, "peak_rss_increase_mb": rss,
+                 "torch_cuda_peak_increase_mb": None, "compile_s": 1.0, "xla_temp_mb": 5.0}
+        return {"impl": "jax", "height": 10, "width": 20, "steps": 3, "modes": {"forward": entry}}
+
+    pooled = bench.pool_rounds([measured([1.0, 3.0, 2.0], 10.0), measured([4.0, 6.0], 30.0)])
+    forward = pooled["modes"]["forward"]
+    assert pooled["rounds"] == 2
+    assert forward["times_s"] == [1.0, 3.0, 2.0, 4.0, 6.0]
+    assert forward["median_s"] == 3.0
+    assert forward["gflops_achieved"] == pytest.approx(2.0)
+    assert forward["mpix_iter_per_s"] == pytest.approx(10 * 20 * 3 / 1e6 / 3.0)
+    assert forward["peak_rss_increase_mb"] == 30.0
+    assert forward["torch_cuda_peak_increase_mb"] is None

@@ -24,5 +24,5 @@ class ModelConfig:
     scaffold: bool = False  # feed a classical interpolation of the sparse map and predict D0 as its correction
     remat: bool = False  # jax.checkpoint each propagation step (memory for 480x640 training)
     # Edge work in row blocks (largest divisor of H <= this): edge memory / blocks, and on CPU each block's
-    # edge tensors stay in cache (fwd+bwd 2x faster at 228x304 than 1 block, 8x less memory); a GPU may prefer 1.
+    # edge tensors stay in cache (fwd+bwd 2x faster at 228x304 than 1 block, 9x less memory); a GPU may prefer 1.
     propagation_row_blocks: int = 12

@@ -28,6 +28,7 @@ W [x_i; x_j; e] = W_a x_i + W_b x_j + W_e e: W_a x and W_b x are computed once p
 and only W_b x is gathered (for phi, W [x_i; x_j - x_i; e] = (W_a - W_b) x_i + W_b x_j + W_e e). The last
 linear layer of phi commutes with the beta-weighted sum (the betas sum to 1), so it runs once per pixel
 after the sum instead of once per edge. The middle layers (mlp_layers > 2) run per edge at width mlp_hidden.
+Only depths are returned, so the last step's feature update is never computed (see `__call__`).
 `per_edge=True` runs the same maths literally (gather x_j, concatenate, full MLP per edge) as a reference.
 """
 

@@ -62,10 +62,14 @@ class Propagation(nn.Module):
 
     def forward(self, guidance: torch.Tensor, depth: torch.Tensor, sparse: torch.Tensor,
                 K: torch.Tensor) -> torch.Tensor:
-        """All steps: (T, N, H, W, 1) depth after each step."""
+        """All steps: (T, N, H, W, 1) depth after each step.
+
+        The last step's new features would never be used, so (as in JAX, where XLA drops that dead code)
+        it does not compute them: the benchmarks compare the same work.
+        """
         x, depth, depths = guidance, self._insert_sparse(depth, sparse), []
-        for _ in range(self.steps):
-            x, depth = self.step(x, depth, sparse, K)
+        for t in range(self.steps):
+            x, depth = self.step(x, depth, sparse, K, features=t < self.steps - 1)
             depths.append(depth)
         return torch.stack(depths)
 
@@ -87,9 +91,9 @@ class Propagation(nn.Module):
                                       raster_ties=True)
         return nbrs, grid, torch.full_like(depth, 1.0 / extent)
 
-    def step(self, x: torch.Tensor, depth: torch.Tensor, sparse: torch.Tensor,
-             K: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """One step: (x (N, H, W, C), depth (N, H, W, 1)) -> (x', depth')."""
+    def step(self, x: torch.Tensor, depth: torch.Tensor, sparse: torch.Tensor, K: torch.Tensor,
+             features: bool = True) -> tuple[torch.Tensor | None, torch.Tensor]:
+        """One step: (x (N, H, W, C), depth (N, H, W, 1)) -> (x', depth'); x' is None without `features`."""
         nbrs, points, scale = self.neighbours(depth, K)
         c = x.shape[-1]
         gathered = gather_neighbours(torch.cat([x, depth, points], dim=-1), nbrs.index)
@@ -105,8 +109,10 @@ class Propagation(nn.Module):
             edge_logit = self.psi(torch.cat([x_i, x_j, e], dim=-1))[..., 0]
             logits = torch.cat([self_logit, edge_logit], dim=-1)
             beta = torch.softmax(logits.masked_fill(~mask, -torch.inf), dim=-1)
-        phi_self = self.phi(torch.cat([x, torch.zeros_like(x), zeros_e], dim=-1))
-        phi_edge = self.phi(torch.cat([x_i, x_j - x_i, e], dim=-1))
-        x_new = beta[..., :1] * phi_self + (beta[..., 1:, None] * phi_edge).sum(dim=-2)
+        x_new = None
+        if features:
+            phi_self = self.phi(torch.cat([x, torch.zeros_like(x), zeros_e], dim=-1))
+            phi_edge = self.phi(torch.cat([x_i, x_j - x_i, e], dim=-1))
+            x_new = beta[..., :1] * phi_self + (beta[..., 1:, None] * phi_edge).sum(dim=-2)
         d_new = beta[..., :1] * depth + (beta[..., 1:, None] * d_j).sum(dim=-2)
         return x_new, self._insert_sparse(d_new, sparse)
