@@ -194,15 +194,16 @@ class Propagation(nnx.Module):
     def _step_efficient(self, x, depth, index, valid, positions, scale):
         """Split first layers into per-pixel projections, gather those; last phi layer after the sum.
 
-        The per-edge part runs in `row_blocks` blocks of image rows (lax.map, each block a jax.checkpoint),
-        so the (N, H, W, k, hidden) edge tensors exist for one block at a time.
+        The per-pixel own terms and the per-edge part run in `row_blocks` blocks of image rows (lax.map, each
+        block a jax.checkpoint), so the (N, H, W, k, hidden) edge tensors exist for one block at a time.
         """
         phi_a, phi_b, phi_e = self.phi.split_first()
         phi_bias = self.phi.first.bias[...]
-        # What a pixel contributes as a neighbour (W_b x_j, its depth and position) is projected once for the
-        # whole image and gathered per edge. A pixel's own terms are projected inside its row block, where
-        # their weight gradient is a small dot on data in cache (on the whole image, XLA's CPU backend
-        # spends more time transposing the gradient for that dot than on the dot).
+        # What a pixel contributes as a neighbour (W_b x, its depth and position) is projected once for the
+        # whole image and gathered per edge, one table per consumer, so that the gradients reach their
+        # scatters without a concatenation. A pixel's own terms are projected inside its row block: there
+        # their weight gradient is a small dot on data in cache, where on the whole image XLA's CPU backend
+        # spent longer transposing the gradient for that dot than on the dot (both choices measured).
         neighbour_w, own_w, own_b = [phi_b], [phi_a - phi_b, phi_a], [phi_bias, phi_bias]
         if self.psi is not None:
             psi_a, psi_b, psi_e = self.psi.split_first()
@@ -210,11 +211,11 @@ class Propagation(nnx.Module):
             neighbour_w.append(psi_b)
             own_w += [psi_a, psi_a + psi_b]
             own_b += [psi_bias, psi_bias]
-        own_w, own_b = jnp.concatenate(own_w, axis=-1), jnp.concatenate(own_b)
+        own_w, own_b = jnp.concatenate(own_w, axis=-1), jnp.concatenate(own_b)  # (C, 2h or 4h)
         h = phi_a.shape[-1]
-        # Gathered per edge as separate tables, so the gradients need no concatenation before their scatters.
+        # [W_b^phi x, (W_b^psi x,) [depth, position]], each (N, H * W, F)
         tables = [x @ w for w in neighbour_w] + [jnp.concatenate([depth, positions], axis=-1)]
-        flat_tables = [t.reshape(t.shape[0], -1, t.shape[-1]) for t in tables]  # (N, H * W, F)
+        flat_tables = [t.reshape(t.shape[0], -1, t.shape[-1]) for t in tables]
 
         def block(rows):
             index, valid, positions, scale, depth, x = rows
