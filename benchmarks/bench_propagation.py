@@ -2,6 +2,7 @@
 
     python benchmarks/bench_propagation.py [--out benchmarks/results] [--quick] [--impls jax,torch]
         [--sweep-size 60x80] [--no-sweeps] [--no-breakdown] [--mem-budget-mb 8000] [--rounds N]
+        [--torch-device cpu|cuda] [--block-pixels N] [--sizes HxW,...] [--name NAME] [--render JSON]
 
 Cases (batch 1; k = 8, C = 32, T = 6 unless a sweep changes one of them):
   sizes : 120x160, 228x304 (NYU crop), 480x640; forward and forward+backward; both implementations;
@@ -14,8 +15,9 @@ pixels from the 120x160 row of the same implementation and mode, exceeds --mem-b
 says so (the per-edge torch backward at 480x640 needs tens of GB); JAX forward+backward at 480x640 runs
 with per-step rematerialisation (ModelConfig.remat), the switch the model provides for that size.
 Repeats: 5 timed calls after a warm-up call at 120x160 and 228x304 (the target size), 1 without warm-up at
-480x640, 2 after a warm-up in the sweeps. At 228x304 each implementation is measured twice, alternating
-(JAX, torch, JAX, torch), and the 10 calls pooled (--quick: sizes 120x160 and 228x304 only, no sweeps).
+480x640, 2 after a warm-up in the sweeps. At 228x304 each implementation is measured three times, alternating
+(JAX, torch, JAX, ...), and the 15 calls pooled: the torch calls there vary by +-15 % on 2 shared cores
+(--quick: sizes 120x160 and 228x304 only, no sweeps).
 
 Writes propagation.json (everything measured) and propagation.md (tables) to --out.
 """
@@ -33,7 +35,7 @@ from jaxdc import bench
 SIZES = ((120, 160), (228, 304), (480, 640))
 REPEATS = {(120, 160): 5, (228, 304): 5, (480, 640): 1}  # timed calls per size
 WARMUP = {(120, 160): 1, (228, 304): 1, (480, 640): 0}  # untimed calls first (a 480x640 call takes minutes)
-ROUNDS = {(120, 160): 1, (228, 304): 2, (480, 640): 1}  # measurements per implementation, alternated
+ROUNDS = {(120, 160): 1, (228, 304): 3, (480, 640): 1}  # measurements per implementation, alternated
 SWEEPS = {"k": (4, 8, 16), "channels": (16, 32, 64), "steps": (2, 6, 12)}
 
 
@@ -148,9 +150,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="skip cases predicted to need more memory than this (MB)")
     parser.add_argument("--impls", default="jax,torch", help="comma-separated: jax, torch")
     parser.add_argument("--rounds", type=int, default=None,
-                        help="alternated measurements per implementation at every size (default: 2 at 228x304, else 1)")
+                        help="alternated measurements per implementation at every size (default: 3 at 228x304, else 1)")
     parser.add_argument("--no-breakdown", action="store_true", help="skip the per-part timing of one step")
     parser.add_argument("--torch-device", default="cpu", help="device of the torch reference (cpu or cuda)")
+    parser.add_argument("--block-pixels", type=int, default=None,
+                        help="JAX: ModelConfig.propagation_block_pixels (default: the model's; >= H*W: one block)")
     parser.add_argument("--render", metavar="JSON", default=None,
                         help="only rewrite the Markdown of a saved results file (next to it) and print it")
     args = parser.parse_args(argv)
@@ -171,6 +175,8 @@ def main(argv: list[str] | None = None) -> int:
     if any(size not in REPEATS for size in sizes):
         parser.error(f"--sizes: each size must be one of {SIZES}")
     base = dict(bench.PAPER_DEFAULTS, modes=list(bench.MODES), torch_device=args.torch_device)
+    if args.block_pixels:
+        base["block_pixels"] = args.block_pixels
     results, references = [], {}
     for height, width in sizes:
         cases = [dict(base, impl=impl, height=height, width=width, repeats=REPEATS[(height, width)],
@@ -213,6 +219,12 @@ def _rounds_note(results: list[dict]) -> str:
                    "the rows pool their timed calls. " for h, w, n in pooled).strip()
 
 
+def _block_note(results: list[dict]) -> str:
+    """The JAX row-block size when the run set one (empty for the model's default)."""
+    sizes = sorted({r["block_pixels"] for r in results if "block_pixels" in r})
+    return f"JAX edge work in row blocks of at most {sizes[0]} pixels (--block-pixels)." if sizes else ""
+
+
 def render(report: dict) -> str:
     """The Markdown of a results report (also `--render results.json` to redo it from a saved run)."""
     results, sweeps, parts = report["sizes"], report["sweeps"], report["breakdown_228x304"]
@@ -222,6 +234,7 @@ def render(report: dict) -> str:
         bench.machine_markdown(report["machine"], peak) + f" Load average at the end "
         f"{tuple(round(v, 1) for v in report['load_average_at_end'])}; total wall {report['wall_s'] / 60:.1f} min.",
         "## Sizes (k=8, C=32, T=6)", bench.case_markdown(results, peak["peak_gflops"]), _rounds_note(results),
+        _block_note(results),
         "## Speed-up (torch median / JAX median, same run)", bench.speedup_markdown(bench.speedups(results + sweeps)),
         "## Memory per pixel (linear growth = constant KB/pixel)", memory_markdown(results),
         sweeps and f"## Sweeps at {report.get('sweep_size', '60x80')}, forward+backward",

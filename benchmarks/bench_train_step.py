@@ -70,14 +70,13 @@ def run_config(spec: dict) -> dict:
         state, metrics = compiled(state, batch)  # the old state is donated: always carry the new one
         jax.block_until_ready(metrics)
 
-    with bench.PeakRss() as rss:
-        times = bench.timed(one_step, spec["steps"])
+    times, rss_increase_mb = bench.timed_with_memory(one_step, spec["steps"])
     median = float(np.median(times))
     return {"config": spec["config"], "overrides": spec["overrides"], "batch_size": config.train.batch_size,
             "height": data.height, "width": data.width, "compile_s": compile_s, "times_s": times,
             "median_step_s": median, "images_per_s": config.train.batch_size / median,
             "xla_temp_mb": memory.temp_size_in_bytes / 2 ** 20 if memory else None,
-            "peak_rss_increase_mb": rss.increase_mb, "max_rss_mb": bench.max_rss_mb(),
+            "peak_rss_increase_mb": rss_increase_mb, "max_rss_mb": bench.max_rss_mb(),
             "model": config_to_dict(config)["model"]}
 
 

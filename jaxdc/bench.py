@@ -11,7 +11,8 @@ times one implementation ("jax": `jaxdc.model.propagation.Propagation`, efficien
 
 Per mode it reports the median wall time over `repeats` calls after `warmup` (default 1) untimed calls,
 mega-pixel-iterations per second (H * W * T / 1e6 / median), the JAX compile time (separately; never inside
-the timings), the peak resident memory during the calls above the level before them (`PeakRss`), XLA's
+the timings), the peak resident memory above the level before them during the warm-up calls, or the timed
+calls when there is no warm-up (`timed_with_memory`: the sampling thread stays out of timed calls), XLA's
 temporary buffer size for JAX (`compiled.memory_analysis()`), and
 the FLOPs XLA's cost analysis counts, extrapolated over the T steps from the one- and two-step programs
 (`program_flops`; for torch: the count of the JAX per-edge form, the same maths, less the last step's
@@ -77,6 +78,14 @@ def timed(fn, repeats: int, warmup: int = 1) -> list[float]:
     return times
 
 
+def timed_with_memory(fn, repeats: int, warmup: int = 1) -> tuple[list[float], float]:
+    """`timed`, and the peak RSS increase (MB, `PeakRss`) during the warm-up calls, or during the timed calls
+    when warmup = 0: the sampling thread slowed timed calls by 2-8 % on 2 cores, so it stays out of them."""
+    with PeakRss() as rss:
+        sampled = timed(fn, warmup or repeats, warmup=0)
+    return (timed(fn, repeats, warmup=0) if warmup else sampled), rss.increase_mb
+
+
 def matmul_peak(size: int = 1024, repeats: int = 5) -> dict:
     """Float32 matmul GFLOP/s of JAX (XLA) and torch (if installed) on this machine: the peak to compare with."""
     import jax
@@ -108,7 +117,7 @@ def _inputs(height: int, width: int, channels: int, steps: int) -> dict:
 
 def _model_config(case: dict):
     from jaxdc.model.config import ModelConfig
-    blocks = {"propagation_row_blocks": case["row_blocks"]} if "row_blocks" in case else {}
+    blocks = {"propagation_block_pixels": case["block_pixels"]} if "block_pixels" in case else {}
     return ModelConfig(guidance_channels=case["channels"], mlp_hidden=case.get("hidden", 32),
                        propagation_steps=case["steps"], num_neighbours=case["k"],
                        window_radius=case.get("radius", 3), remat=case.get("remat", False), **blocks)
@@ -194,7 +203,8 @@ def program_flops(case: dict, data: dict, per_edge: bool) -> dict:
     extrapolates: flops(T) = flops(2) + (T - 2) * (flops(2) - flops(1)).
     """
     def count(steps: int) -> dict:
-        programs = _jax_programs(dict(case, steps=steps, per_edge=per_edge, row_blocks=1),
+        programs = _jax_programs(dict(case, steps=steps, per_edge=per_edge,
+                                      block_pixels=case["height"] * case["width"]),
                                  dict(data, w=data["w"][:steps]))
         return {mode: _cost_flops(fn.lower(*args)) for mode, (fn, args) in programs.items()}
 
@@ -210,7 +220,7 @@ def run_case(case: dict) -> dict:
 
     case: impl ("jax" or "torch"), height, width, k, channels, steps, repeats, modes (subset of MODES);
     optional warmup (untimed calls first, default 1), hidden (MLP width, 32), radius (window, 3), remat,
-    row_blocks (ModelConfig.propagation_row_blocks; default: the ModelConfig default).
+    block_pixels (ModelConfig.propagation_block_pixels; default: the ModelConfig default).
     """
     data = _inputs(case["height"], case["width"], case["channels"], case["steps"])
     pixels_iterations = case["height"] * case["width"] * case["steps"]
@@ -260,14 +270,13 @@ def run_case(case: dict) -> dict:
     for mode in case["modes"]:
         fn, compile_s, flops, temp_mb = runners[mode]
         cuda_before = _cuda_reset_peak(case)
-        with PeakRss() as rss:
-            times = timed(fn, case["repeats"], case.get("warmup", 1))
+        times, rss_increase_mb = timed_with_memory(fn, case["repeats"], case.get("warmup", 1))
         median = float(np.median(times))
         result["modes"][mode] = {
             "times_s": times, "median_s": median, "compile_s": compile_s,
             "mpix_iter_per_s": pixels_iterations / 1e6 / median, "gflop": flops / 1e9,
             "gflops_achieved": flops / median / 1e9,
-            "peak_rss_increase_mb": rss.increase_mb, "xla_temp_mb": temp_mb,
+            "peak_rss_increase_mb": rss_increase_mb, "xla_temp_mb": temp_mb,
             "torch_cuda_peak_increase_mb": _cuda_peak_increase(case, cuda_before)}
     result["flops_source"] = flops_source
     result["max_rss_mb"] = max_rss_mb()  # whole process, compilation included

@@ -23,6 +23,7 @@ class ModelConfig:
     replace_sparse: bool = True  # re-insert the sparse measurements into every step's depth (d0 stays raw)
     scaffold: bool = False  # feed a classical interpolation of the sparse map and predict D0 as its correction
     remat: bool = False  # jax.checkpoint each propagation step (memory for 480x640 training)
-    # Edge work in row blocks (largest divisor of H <= this): edge memory / blocks, and on CPU each block's
-    # edge tensors stay in cache (fwd+bwd 2x faster at 228x304 than 1 block, 9x less memory); a GPU may prefer 1.
-    propagation_row_blocks: int = 12
+    # Edge work in equal blocks of whole rows (of the whole batch), each of at most this many pixels: edge
+    # memory is per block, and on CPU a block's edge tensors stay in cache (fwd+bwd at 228x304 2x faster than one
+    # block, 8x less memory; 3-4k pixels measured best from 120x160 to 480x640). A GPU may prefer H * W.
+    propagation_block_pixels: int = 4096

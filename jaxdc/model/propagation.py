@@ -84,7 +84,7 @@ class Propagation(nnx.Module):
         self.perception_3d = config.perception_3d
         self.replace_sparse = config.replace_sparse
         self.remat = config.remat
-        self.row_blocks = config.propagation_row_blocks
+        self.block_pixels = config.propagation_block_pixels
         self.psi = EdgeMLP(c, h, 1, config.mlp_layers, rngs=rngs) if config.attention else None
         self.phi = EdgeMLP(c, h, c, config.mlp_layers, rngs=rngs)
 
@@ -194,8 +194,9 @@ class Propagation(nnx.Module):
     def _step_efficient(self, x, depth, index, valid, positions, scale):
         """Split first layers into per-pixel projections, gather those; last phi layer after the sum.
 
-        The per-pixel own terms and the per-edge part run in `row_blocks` blocks of image rows (lax.map, each
-        block a jax.checkpoint), so the (N, H, W, k, hidden) edge tensors exist for one block at a time.
+        The per-pixel own terms and the per-edge part run in blocks of whole image rows (of all N images) of at
+        most `block_pixels` pixels (lax.map, each block a jax.checkpoint), so the (N, H, W, k, hidden) edge
+        tensors exist for one block at a time.
         """
         phi_a, phi_b, phi_e = self.phi.split_first()
         phi_bias = self.phi.first.bias[...]
@@ -240,7 +241,7 @@ class Propagation(nnx.Module):
             return self.phi.last(self._mix(beta, self_hidden, edge_hidden)), self._mix(beta, depth, d_j)
 
         rows = (index, valid, positions, scale, depth, x)
-        blocks = _row_blocks(depth.shape[1], self.row_blocks)
+        blocks = _row_blocks(*depth.shape[:3], self.block_pixels)
         if blocks == 1:
             return block(rows)
         split = lambda a: jnp.swapaxes(a.reshape(a.shape[:1] + (blocks, -1) + a.shape[2:]), 0, 1)  # noqa: E731
@@ -249,6 +250,8 @@ class Propagation(nnx.Module):
         return tuple(merge(a) for a in outputs)
 
 
-def _row_blocks(height: int, wanted: int) -> int:
-    """Largest divisor of height that is <= wanted (blocks must have equal static sizes)."""
-    return max(b for b in range(1, min(wanted, height) + 1) if height % b == 0)
+def _row_blocks(batch: int, height: int, width: int, max_pixels: int) -> int:
+    """How many blocks of whole rows (each holding those rows of all `batch` images): the fewest of equal static
+    size (rows dividing height) with at most max_pixels pixels each, or one row per block when a row has more."""
+    rows = max((r for r in range(1, height + 1) if height % r == 0 and batch * r * width <= max_pixels), default=1)
+    return height // rows

@@ -12,7 +12,7 @@ from flax import nnx
 
 from jaxdc.geometry import backproject, gather_neighbours, topk_neighbours_2d, topk_neighbours_3d
 from jaxdc.model.config import ModelConfig
-from jaxdc.model.propagation import Propagation
+from jaxdc.model.propagation import Propagation, _row_blocks
 
 H, W, C = 12, 14, 6
 BASE = ModelConfig(guidance_channels=C, mlp_hidden=8, propagation_steps=4, num_neighbours=5, window_radius=2)
@@ -29,11 +29,13 @@ def _inputs(seed: int, n: int = 2):
     return x, depth, sparse, jnp.asarray(K)
 
 
-@pytest.mark.parametrize("attention,perception_3d,layers,blocks",
-                         [(True, True, 3, 1), (True, True, 3, 4), (True, False, 2, 1), (False, True, 3, 1)])
-def test_efficient_matches_per_edge_one_step(attention, perception_3d, layers, blocks):
+# Block sizes count the pixels of both images of the batch: 2 * H * W is one block, 2 * 3 * W four of 3 rows.
+@pytest.mark.parametrize("attention,perception_3d,layers,block_pixels",
+                         [(True, True, 3, 2 * H * W), (True, True, 3, 2 * 3 * W), (True, False, 2, 2 * H * W),
+                          (False, True, 3, 2 * H * W)])
+def test_efficient_matches_per_edge_one_step(attention, perception_3d, layers, block_pixels):
     config = dataclasses.replace(BASE, attention=attention, perception_3d=perception_3d, mlp_layers=layers,
-                                 propagation_row_blocks=blocks)
+                                 propagation_block_pixels=block_pixels)
     prop = Propagation(config, rngs=nnx.Rngs(1))
     x, depth, sparse, K = _inputs(0)
     fast = prop.step(x, depth, sparse, K, per_edge=False)
@@ -44,7 +46,7 @@ def test_efficient_matches_per_edge_one_step(attention, perception_3d, layers, b
 
 
 def test_efficient_matches_per_edge_all_steps():
-    config = dataclasses.replace(BASE, propagation_steps=6, propagation_row_blocks=3)
+    config = dataclasses.replace(BASE, propagation_steps=6, propagation_block_pixels=2 * 4 * W)
     prop = Propagation(config, rngs=nnx.Rngs(2))
     x, depth, sparse, K = _inputs(1)
     run = jax.jit(lambda per_edge: prop(x, depth, sparse, K, per_edge=per_edge), static_argnums=0)
@@ -102,8 +104,9 @@ def test_replace_sparse_reinserts_measurements(replace):
 def test_remat_and_row_blocks_give_same_values_and_gradients():
     x, depth, sparse, K = _inputs(4)
     grads, outputs = [], []
-    for remat, blocks in ((False, 1), (True, 5)):  # 5 -> 4 blocks of 3 rows (the largest divisor of 12 <= 5)
-        config = dataclasses.replace(BASE, remat=remat, propagation_row_blocks=blocks)
+    # One block; 3.5 rows of the 2 images -> four blocks of three (rows per block divide H = 12)
+    for remat, block_pixels in ((False, 2 * H * W), (True, 2 * 7 * W // 2)):
+        config = dataclasses.replace(BASE, remat=remat, propagation_block_pixels=block_pixels)
         prop = Propagation(config, rngs=nnx.Rngs(3))
         jaxpr = str(jax.make_jaxpr(lambda: prop(x, depth, sparse, K))())
         assert ("remat" in jaxpr) == remat  # one checkpointed scan body
@@ -113,3 +116,12 @@ def test_remat_and_row_blocks_give_same_values_and_gradients():
     np.testing.assert_allclose(outputs[0], outputs[1], rtol=1e-6)
     for a, b in zip(*grads):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-7)
+
+
+def test_row_blocks_are_the_fewest_equal_blocks_within_the_pixel_budget():
+    assert _row_blocks(1, 228, 304, 4096) == 19  # 12 rows, 3648 pixels (19 rows would be 5776)
+    assert _row_blocks(1, 480, 640, 4096) == 80  # 6 rows
+    assert _row_blocks(4, 96, 128, 4096) == 12  # 8 rows of 4 images
+    assert _row_blocks(2, 12, 14, 2 * 12 * 14) == 1
+    assert _row_blocks(1, 13, 14, 12 * 14) == 13  # a prime height: one row per block
+    assert _row_blocks(1, 6, 5000, 4096) == 6  # a row alone exceeds the budget
