@@ -220,9 +220,9 @@ def _rounds_note(results: list[dict]) -> str:
 
 
 def _block_note(results: list[dict]) -> str:
-    """The JAX row-block size when the run set one (empty for the model's default)."""
-    sizes = sorted({r["block_pixels"] for r in results if "block_pixels" in r})
-    return f"JAX edge work in row blocks of at most {sizes[0]} pixels (--block-pixels)." if sizes else ""
+    """The JAX row-block size when the run set one (--block-pixels, the same for every case; empty otherwise)."""
+    size = next((r["block_pixels"] for r in results if "block_pixels" in r), None)
+    return f"JAX edge work in row blocks of at most {size} pixels (--block-pixels)." if size else ""
 
 
 def render(report: dict) -> str:

@@ -1,5 +1,9 @@
-"""The benchmark's FLOP count (jaxdc.bench.program_flops): XLA's cost analysis counts a loop body once."""
+"""The benchmark's helpers (FLOP count, pooling, memory sampling) and `jaxdc bench` end to end."""
 
+import json
+import time
+
+import numpy as np
 import pytest
 
 from jaxdc import bench
@@ -15,6 +19,7 @@ def _raw_flops(steps: int, block_pixels: int) -> dict:
 
 
 def test_flops_count_every_step_and_every_row_block():
+    """XLA's cost analysis counts a loop body once; program_flops counts every step and block."""
     raw = {steps: _raw_flops(steps, block_pixels=12 * 16) for steps in (1, 2, 3)}  # one block
     raw_blocked = _raw_flops(2, block_pixels=3 * 16)  # four blocks of three rows
     counted = bench.program_flops(dict(CASE, steps=3, block_pixels=3 * 16), bench._inputs(12, 16, 8, 3), per_edge=False)
@@ -48,10 +53,6 @@ def test_pool_rounds_pools_calls_and_recomputes_rates():
 
 
 def test_timed_with_memory_samples_the_warm_up_calls_not_the_timed_ones():
-    import time
-
-    import numpy as np
-
     calls = []
 
     def fn():
@@ -71,8 +72,6 @@ def test_timed_with_memory_samples_the_warm_up_calls_not_the_timed_ones():
 
 def test_bench_command_measures_jax_and_torch_side_by_side(torch, tmp_path, capsys):
     """`jaxdc bench` end to end at a tiny size: one worker process per implementation, both modes, saved."""
-    import json
-
     assert bench.bench_command(parity=False, height=12, width=16, out=str(tmp_path)) == 0
     with open(tmp_path / "propagation_12x16.json") as f:
         results = {r["impl"]: r for r in json.load(f)["results"]}
