@@ -65,11 +65,15 @@ class EdgeMLP(nnx.Module):
         """Activations before the last layer, from the first layer's pre-activation."""
         h = jax.nn.relu(first)
         for layer in self.middle:
-            h = jax.nn.relu(layer(h))
+            h = jax.nn.relu(_on_rows(layer, h))
         return h
 
+    def output(self, hidden: jax.Array) -> jax.Array:
+        """The last layer."""
+        return _on_rows(self.last, hidden)
+
     def __call__(self, inputs: jax.Array) -> jax.Array:
-        return self.last(self.hidden(self.first(inputs)))
+        return self.output(self.hidden(_on_rows(self.first, inputs)))
 
 
 class Propagation(nnx.Module):
@@ -214,7 +218,8 @@ class Propagation(nnx.Module):
             own_b += [psi_bias, psi_bias]
         own_w, own_b = jnp.concatenate(own_w, axis=-1), jnp.concatenate(own_b)  # (C, 2h or 4h)
         h = phi_a.shape[-1]
-        # [W_b^phi x, (W_b^psi x,) [depth, position]], each (N, H * W, F)
+        # [W_b^phi x, (W_b^psi x,) [depth, position]], each (N, H * W, F). Plain 4-D matmuls: on rows
+        # (`_on_rows`) they saved < 1 % and cost XLA 50 MB more temporaries.
         tables = [x @ w for w in neighbour_w] + [jnp.concatenate([depth, positions], axis=-1)]
         flat_tables = [t.reshape(t.shape[0], -1, t.shape[-1]) for t in tables]
 
@@ -222,23 +227,28 @@ class Propagation(nnx.Module):
             index, valid, positions, scale, depth, x = rows
             n = index.shape[0]
             flat_index = index.reshape(n, -1, 1)
-            gathered = [jnp.take_along_axis(t, flat_index, axis=1).reshape(index.shape + t.shape[-1:])
+            # From here the block's pixels of all images are one axis: (P, F) per pixel, (P, k, F) per edge (the
+            # same values; XLA:CPU ran the (N, rows, W, [k,] F) form 5 % slower, forward+backward).
+            gathered = [jnp.take_along_axis(t, flat_index, axis=1).reshape(-1, self.k, t.shape[-1])
                         for t in flat_tables]
+            valid, positions, scale, depth, x = (a.reshape(-1, a.shape[-1])
+                                                 for a in (valid, positions, scale, depth, x))
             d_j = gathered[-1][..., :1]
             e = (gathered[-1][..., 1:] - positions[..., None, :]) * scale[..., None, :]
             # own[..., :h]: phi's (W_a - W_b) x_i + b; own[..., h:2h]: phi's self edge W [x_i; 0; 0] + b; psi's
             # two follow: W_a x_i + b, and the self edge W [x_i; x_i; 0] + b = (W_a + W_b) x_i + b.
-            own = x @ own_w + own_b
+            own = _matmul(x, own_w) + own_b
             logits = None
             if self.psi is not None:
-                edge_first = own[..., None, 2 * h:3 * h] + gathered[1] + e @ psi_e
-                self_logit = self.psi.last(self.psi.hidden(own[..., 3 * h:]))
-                edge_logit = self.psi.last(self.psi.hidden(edge_first))[..., 0]
+                edge_first = own[..., None, 2 * h:3 * h] + gathered[1] + _matmul(e, psi_e)
+                self_logit = self.psi.output(self.psi.hidden(own[..., 3 * h:]))
+                edge_logit = self.psi.output(self.psi.hidden(edge_first))[..., 0]
                 logits = jnp.concatenate([self_logit, edge_logit], axis=-1)
             beta = self._weights(logits, valid)
             self_hidden = self.phi.hidden(own[..., h:2 * h])
-            edge_hidden = self.phi.hidden(own[..., None, :h] + gathered[0] + e @ phi_e)
-            return self.phi.last(self._mix(beta, self_hidden, edge_hidden)), self._mix(beta, depth, d_j)
+            edge_hidden = self.phi.hidden(own[..., None, :h] + gathered[0] + _matmul(e, phi_e))
+            x_new, d_new = self.phi.output(self._mix(beta, self_hidden, edge_hidden)), self._mix(beta, depth, d_j)
+            return tuple(a.reshape(index.shape[:-1] + a.shape[-1:]) for a in (x_new, d_new))
 
         rows = (index, valid, positions, scale, depth, x)
         blocks = _row_blocks(*depth.shape[:3], self.block_pixels)
@@ -248,6 +258,21 @@ class Propagation(nnx.Module):
         merge = lambda a: jnp.swapaxes(a, 0, 1).reshape(a.shape[1:2] + (-1,) + a.shape[3:])  # noqa: E731
         outputs = jax.lax.map(jax.checkpoint(block), tuple(split(a) for a in rows))
         return tuple(merge(a) for a in outputs)
+
+
+def _on_rows(fn, x: jax.Array) -> jax.Array:
+    """fn (a dense layer) on x (..., F) reshaped to rows (M, F); the result reshaped back to (..., G).
+
+    The same values. Given the block's (P, k, F) edge tensors as they are, XLA:CPU copied each dense layer's
+    output gradient into a transposed layout before the weight-gradient dot; given 2-D ones it does not
+    (forward+backward 11 % faster).
+    """
+    return fn(x.reshape(-1, x.shape[-1])).reshape(x.shape[:-1] + (-1,))
+
+
+def _matmul(x: jax.Array, w: jax.Array) -> jax.Array:
+    """x (..., F) @ w (F, G), on rows (see `_on_rows`)."""
+    return _on_rows(lambda rows: rows @ w, x)
 
 
 def _row_blocks(batch: int, height: int, width: int, max_pixels: int) -> int:
