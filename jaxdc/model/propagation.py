@@ -237,7 +237,7 @@ class Propagation(nnx.Module):
             e = (gathered[-1][..., 1:] - positions[..., None, :]) * scale[..., None, :]
             # own[..., :h]: phi's (W_a - W_b) x_i + b; own[..., h:2h]: phi's self edge W [x_i; 0; 0] + b; psi's
             # two follow: W_a x_i + b, and the self edge W [x_i; x_i; 0] + b = (W_a + W_b) x_i + b.
-            own = _matmul(x, own_w) + own_b
+            own = x @ own_w + own_b  # x is (P, C) here
             logits = None
             if self.psi is not None:
                 edge_first = own[..., None, 2 * h:3 * h] + gathered[1] + _matmul(e, psi_e)
