@@ -125,7 +125,7 @@ def _eval_parser(sub) -> None:
 
 
 def _run_eval(args) -> int:
-    from jaxdc.eval.evaluate import run_eval_command
+    from jaxdc.workflows.evaluate_checkpoints import run_eval_command
     return run_eval_command(checkpoints=args.checkpoint, data=args.data, protocol=args.protocol,
                             sparsity=args.sparsity, out=args.out)
 
@@ -139,7 +139,7 @@ def _ablate_parser(sub) -> None:
 
 def _run_ablate(args) -> int:
     config = _load_config(args)
-    from jaxdc.eval.ablate import run_ablation
+    from jaxdc.workflows.ablate import run_ablation
     run_ablation(config, out=args.out)
     return 0
 
@@ -155,7 +155,7 @@ def _complete_parser(sub) -> None:
 
 
 def _run_complete(args) -> int:
-    from jaxdc.eval.complete import complete_command
+    from jaxdc.workflows.complete import complete_command
     return complete_command(rgb=args.rgb, sparse=args.sparse, intrinsics=args.intrinsics,
                             checkpoint=args.checkpoint, out=args.out)
 
@@ -182,7 +182,7 @@ def _demo_parser(sub) -> None:
 
 
 def _run_demo(args) -> int:
-    from jaxdc.eval.demo import run_demo
+    from jaxdc.workflows.demo import run_demo
     report = run_demo(args.out, smoke=args.smoke)
     print(f"report: {report}")
     return 0

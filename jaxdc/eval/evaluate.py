@@ -1,4 +1,4 @@
-"""`jaxdc eval`: trained networks, their initial depth D0 and the classical baselines on one test split.
+"""Evaluation of trained networks, their initial depth D0 and the classical baselines on one test split.
 
 For each test sparsity every method sees the same batches from `jaxdc.data.pipeline.make_eval_batches`
 (built from the first checkpoint's config), whose sparse draws are seeded per image
@@ -200,34 +200,3 @@ def write_results(record: dict[str, Any], out: str | os.PathLike, heading: str =
     with open(md_path, "w") as f:
         f.write(tables_markdown(build_tables(record), heading=heading))
     return json_path, md_path
-
-
-def _labels(paths: list[str], configs: list[Config]) -> list[str]:
-    """Row labels: "Ours" for one checkpoint; else the config names, or the folder names if those repeat."""
-    if len(paths) == 1:
-        return ["Ours"]
-    names = [c.name for c in configs]
-    if len(set(names)) == len(names):
-        return names
-    return [os.path.basename(os.path.normpath(p)) for p in paths]
-
-
-def load_networks(checkpoints: list[str]) -> list[Network]:
-    """Loads each checkpoint with `jaxdc.train.load_model`."""
-    from jaxdc.train.checkpoint import load_model
-
-    loaded = [load_model(path) for path in checkpoints]
-    labels = _labels(list(checkpoints), [config for _, config in loaded])
-    return [Network(label, config, model, os.fspath(path))
-            for label, (model, config), path in zip(labels, loaded, checkpoints)]
-
-
-def run_eval_command(checkpoints: list[str], data: str, protocol: str | None = None,
-                     sparsity: tuple[int, ...] | None = None, out: str = "eval") -> int:
-    """The `jaxdc eval` command: evaluate, write results.json + tables.md, print the tables."""
-    record = evaluate_networks(load_networks(checkpoints), data, protocol, sparsity)
-    json_path, md_path = write_results(record, out)
-    with open(md_path) as f:
-        print(f.read())
-    print(f"results: {json_path}\ntables: {md_path}")
-    return 0

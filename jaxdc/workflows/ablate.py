@@ -21,9 +21,10 @@ import json
 import os
 
 from jaxdc.config import Config, apply_overrides
-from jaxdc.eval.evaluate import D0_SUFFIX, build_tables, evaluate_networks, load_networks
+from jaxdc.eval.evaluate import D0_SUFFIX, build_tables, evaluate_networks
 from jaxdc.eval.metrics import Protocol
 from jaxdc.eval.tables import sparsity_table, tables_markdown
+from jaxdc.workflows.evaluate_checkpoints import load_networks
 
 COMPONENT_VARIANTS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("no_attention", ("model.attention=False",)),

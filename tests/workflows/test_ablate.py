@@ -1,7 +1,7 @@
 import dataclasses
 
 from jaxdc.config import load_config
-from jaxdc.eval.ablate import variant_configs
+from jaxdc.workflows.ablate import variant_configs
 
 
 def test_variants_change_one_thing_each_with_the_same_seed_and_budget(tmp_path):

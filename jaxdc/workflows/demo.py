@@ -27,8 +27,9 @@ import numpy as np
 
 from jaxdc.config import Config, apply_overrides, load_config
 from jaxdc.eval.baselines import BASELINE_LABELS
-from jaxdc.eval.evaluate import D0_SUFFIX, Network, build_tables, evaluate_networks, load_networks, write_results
+from jaxdc.eval.evaluate import D0_SUFFIX, Network, build_tables, evaluate_networks, write_results
 from jaxdc.eval.tables import tables_markdown
+from jaxdc.workflows.evaluate_checkpoints import load_networks
 
 
 @dataclasses.dataclass(frozen=True)

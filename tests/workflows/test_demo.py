@@ -10,8 +10,8 @@ import pytest
 
 from jaxdc.cli import main
 from jaxdc.errors import InputDataError
-from jaxdc.eval.complete import complete_command
-from jaxdc.eval.demo import run_demo
+from jaxdc.workflows.complete import complete_command
+from jaxdc.workflows.demo import run_demo
 from jaxdc.eval.pointcloud import read_ply
 
 ROWS = ("| Nearest fill |", "| Linear interpolation |", "| Morphological fill (Ku et al.) |",
@@ -82,8 +82,8 @@ def test_complete_writes_depth_png_colour_map_and_point_cloud(demo, tmp_path, ca
 
 
 def test_ablate_trains_every_variant_and_writes_tables_3_to_6(demo, tmp_path):
-    from jaxdc.eval.ablate import run_ablation
-    from jaxdc.eval.demo import SMOKE, demo_config
+    from jaxdc.workflows.ablate import run_ablation
+    from jaxdc.workflows.demo import SMOKE, demo_config
 
     out, _ = demo
     config = demo_config(str(out), SMOKE)

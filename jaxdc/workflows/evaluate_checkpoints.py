@@ -1,0 +1,44 @@
+"""`jaxdc eval`: trained checkpoints and the classical baselines on one test split -> results and tables.
+
+Loading a checkpoint needs the training layer (`jaxdc.train.checkpoint.load_model`), which the
+evaluation library (`jaxdc.eval`) must not import; this module joins the two. What is evaluated and
+how is `jaxdc.eval.evaluate`'s.
+"""
+
+from __future__ import annotations
+
+import os
+
+from jaxdc.config import Config
+from jaxdc.eval.evaluate import Network, evaluate_networks, write_results
+
+
+def _labels(paths: list[str], configs: list[Config]) -> list[str]:
+    """Row labels: "Ours" for one checkpoint; else the config names, or the folder names if those repeat."""
+    if len(paths) == 1:
+        return ["Ours"]
+    names = [c.name for c in configs]
+    if len(set(names)) == len(names):
+        return names
+    return [os.path.basename(os.path.normpath(p)) for p in paths]
+
+
+def load_networks(checkpoints: list[str]) -> list[Network]:
+    """Loads each checkpoint with `jaxdc.train.checkpoint.load_model`."""
+    from jaxdc.train.checkpoint import load_model
+
+    loaded = [load_model(path) for path in checkpoints]
+    labels = _labels(list(checkpoints), [config for _, config in loaded])
+    return [Network(label, config, model, os.fspath(path))
+            for label, (model, config), path in zip(labels, loaded, checkpoints)]
+
+
+def run_eval_command(checkpoints: list[str], data: str, protocol: str | None = None,
+                     sparsity: tuple[int, ...] | None = None, out: str = "eval") -> int:
+    """The `jaxdc eval` command: evaluate, write results.json + tables.md, print the tables."""
+    record = evaluate_networks(load_networks(checkpoints), data, protocol, sparsity)
+    json_path, md_path = write_results(record, out)
+    with open(md_path) as f:
+        print(f.read())
+    print(f"results: {json_path}\ntables: {md_path}")
+    return 0
