@@ -1,6 +1,7 @@
 """Reader for the VOID release layout (and the synthetic data written in the same layout).
 
-Layout of one density root (e.g. `void_release/void_500`, or a `jaxdc synth` output folder):
+Layout of one density root (e.g. `void_release/void_500`, or a `jaxdc synth` output folder; the names
+are `jaxdc.data.void_layout`'s):
 
     <root>/data/<seq>/{image,sparse_depth,validity_map,ground_truth}/<ts>.png
     <root>/data/<seq>/absolute_pose/<ts>.txt      camera-to-world (optional)
@@ -34,6 +35,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from jaxdc.data import io
+from jaxdc.data import void_layout as layout
 from jaxdc.errors import InputDataError
 
 
@@ -104,16 +106,16 @@ class VoidDataset(SequenceFrames):
         self.sparse_variant = sparse_variant
         if not os.path.isdir(self.root):
             raise InputDataError(self.root, "dataset root not found")
-        suffix = f"_{sparse_variant}" if sparse_variant else ""
+        variant = sparse_variant or None
         self._list_files: dict[str, str] = {}  # role -> list file actually read
-        self._images = self._read_list("image", "image", required=True)
-        self._sparse = self._read_list("sparse_depth", f"sparse_depth{suffix}", required=True)
-        self._intrinsics = self._read_list("intrinsics", "intrinsics", required=True)
-        self._validity = self._read_list("validity_map", f"validity_map{suffix}", required=False)
-        self._gt = self._read_list("ground_truth", "ground_truth", required=False)
-        self._poses = self._read_list("absolute_pose", "absolute_pose", required=False)
+        self._images = self._read_list(layout.IMAGE, required=True)
+        self._sparse = self._read_list(layout.SPARSE_DEPTH, required=True, variant=variant)
+        self._intrinsics = self._read_list(layout.INTRINSICS, required=True)
+        self._validity = self._read_list(layout.VALIDITY_MAP, required=False, variant=variant)
+        self._gt = self._read_list(layout.GROUND_TRUTH, required=False)
+        self._poses = self._read_list(layout.ABSOLUTE_POSE, required=False)
         self._check_parallel()
-        image_list = self._list_files["image"]
+        image_list = self._list_files[layout.IMAGE]
         sequence_dirs = [_sequence_dir(p) for p in self._images]
         sequences = [os.path.basename(d) for d in sequence_dirs]
         self._keys = [f"{seq}/{_stem(p)}" for seq, p in zip(sequences, self._images)]
@@ -121,17 +123,18 @@ class VoidDataset(SequenceFrames):
         if duplicates:
             raise InputDataError(image_list, f"frame {duplicates[0]!r} is listed more than once")
         if self._poses is None:
-            has_poses = {d: os.path.isdir(os.path.join(d, "absolute_pose")) for d in set(sequence_dirs)}
-            self._poses = [os.path.join(d, "absolute_pose", _stem(p) + ".txt") if has_poses[d] else None
+            has_poses = {d: os.path.isdir(os.path.join(d, layout.ABSOLUTE_POSE)) for d in set(sequence_dirs)}
+            self._poses = [os.path.join(d, layout.ABSOLUTE_POSE, _stem(p) + ".txt") if has_poses[d] else None
                            for d, p in zip(sequence_dirs, self._images)]
         self._adjacent = adjacent_table(sequences, self.adjacent_offsets, image_list)
         self._K_cache: dict[str, np.ndarray] = {}
 
     # -- list files ---------------------------------------------------------------------------------------
 
-    def _read_list(self, role: str, kind: str, required: bool) -> list[str] | None:
-        """Entries of `<root>/<split>_<kind>.txt` as paths, or None if the optional list is absent."""
-        path = os.path.join(self.root, f"{self.split}_{kind}.txt")
+    def _read_list(self, role: str, required: bool, variant: str | None = None) -> list[str] | None:
+        """Entries of the list `<root>/<split>_<role>[_<variant>].txt` as paths, or None if the optional
+        list is absent."""
+        path = os.path.join(self.root, layout.list_file_name(self.split, role, variant))
         if not os.path.isfile(path):
             if required:
                 raise InputDataError(path, "list file not found (expected the VOID layout: "
@@ -153,16 +156,16 @@ class VoidDataset(SequenceFrames):
     def _check_parallel(self) -> None:
         """Every list has one entry per image, naming the same timestamp (K.txt excepted)."""
         count = len(self._images)
-        for role, paths in (("sparse_depth", self._sparse), ("intrinsics", self._intrinsics),
-                            ("validity_map", self._validity), ("ground_truth", self._gt),
-                            ("absolute_pose", self._poses)):
+        for role, paths in ((layout.SPARSE_DEPTH, self._sparse), (layout.INTRINSICS, self._intrinsics),
+                            (layout.VALIDITY_MAP, self._validity), (layout.GROUND_TRUTH, self._gt),
+                            (layout.ABSOLUTE_POSE, self._poses)):
             if paths is None:
                 continue
             list_path = self._list_files[role]
             if len(paths) != count:
-                raise InputDataError(list_path, f"has {len(paths)} entries but {self._list_files['image']} "
+                raise InputDataError(list_path, f"has {len(paths)} entries but {self._list_files[layout.IMAGE]} "
                                                 f"has {count}")
-            if role == "intrinsics":
+            if role == layout.INTRINSICS:
                 continue
             for k, (image, other) in enumerate(zip(self._images, paths)):
                 if _stem(image) != _stem(other):
@@ -216,7 +219,7 @@ class VoidDataset(SequenceFrames):
 def _sequence_dir(image_path: str) -> str:
     """<root>/data/<seq> for <root>/data/<seq>/image/<ts>.png (else the image's folder)."""
     folder = os.path.dirname(image_path)
-    return os.path.dirname(folder) if os.path.basename(folder) == "image" else folder
+    return os.path.dirname(folder) if os.path.basename(folder) == layout.IMAGE else folder
 
 
 def _stem(path: str) -> str:
