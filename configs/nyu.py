@@ -3,7 +3,7 @@
 from jaxdc.config import Config
 from jaxdc.data.config import DataConfig
 from jaxdc.eval.config import EvalConfig
-from jaxdc.losses import LossConfig
+from jaxdc.losses.config import LossConfig
 from jaxdc.model.config import ModelConfig
 from jaxdc.train.config import TrainConfig
 

@@ -18,7 +18,7 @@ in the crop, and the network then over-corrects the denser test input; README "R
 from jaxdc.config import Config
 from jaxdc.data.config import DataConfig
 from jaxdc.eval.config import EvalConfig
-from jaxdc.losses import LossConfig
+from jaxdc.losses.config import LossConfig
 from jaxdc.model.config import ModelConfig
 from jaxdc.train.config import TrainConfig
 

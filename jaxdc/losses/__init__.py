@@ -16,27 +16,13 @@ Normalisations (every term is a mean, so its size does not depend on the image o
 
 from __future__ import annotations
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 
 from jaxdc.geometry.camera import scale_intrinsics
 from jaxdc.geometry.pyramid import empty_mask_pyramid, pyramid
 from jaxdc.geometry.sampling import inverse_warp
-
-
-@dataclasses.dataclass(frozen=True)
-class LossConfig:
-    sparse_weight: float = 1.0  # weight of the masked MSE on sparse pixels (Eq. 9)
-    gamma_photometric: float = 0.1  # gamma_1 of Eq. 12
-    gamma_smoothness: float = 0.1  # gamma_2 of Eq. 12
-    geometry_consistency: bool = True  # ablation: False -> gamma_1 = 0 (no photometric term)
-    photometric_scales: int = 4  # scales 1, 2, 4, ... built by 2x2 average pooling, weighted 1/scale
-    intensity_scale: float = 255.0  # images are in [0, 1]; the photometric L1 is on rgb * this (255 = paper)
-    step_weights: tuple[float, ...] = ()  # weight per propagation step output (auxiliary loss); () = all 1
-    d0_weight: float = 1.0  # weight of Eq. 12 on the raw initial depth D0 (0 = propagation outputs only)
-    sparse_holdout: float = 0.0  # fraction of sparse points hidden from the network each step, kept as targets
+from jaxdc.losses.config import LossConfig  # re-exported: callers write `from jaxdc.losses import LossConfig`
 
 
 def _safe_divide(numerator: jax.Array, denominator: jax.Array) -> jax.Array:
