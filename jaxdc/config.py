@@ -17,7 +17,7 @@ from typing import Any
 
 from jaxdc.data.config import DataConfig
 from jaxdc.eval.config import EvalConfig
-from jaxdc.losses import LossConfig
+from jaxdc.losses.config import LossConfig
 from jaxdc.model.config import ModelConfig
 from jaxdc.poses.config import PoseConfig
 from jaxdc.train.config import TrainConfig
@@ -27,7 +27,7 @@ class ConfigError(ValueError):
     """A config file or override that cannot be applied."""
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(frozen=True)
 class Config:
     name: str = "synthetic"  # experiment name; used for default output folders
     seed: int = 0  # master seed: host numpy Generators and device jax.random keys derive from it
@@ -39,25 +39,30 @@ class Config:
     eval: EvalConfig = dataclasses.field(default_factory=EvalConfig)  # protocol and test-time sampling
 
 
-CONFIGS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "configs")
+_PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
+# Where the shipped configs are: the repository's top-level configs/ in a source checkout or an editable
+# install; inside the package (`jaxdc/configs/`, see setup.py) after a regular `pip install .`.
+CONFIGS_DIRS = (os.path.join(os.path.dirname(_PACKAGE_DIR), "configs"), os.path.join(_PACKAGE_DIR, "configs"))
 
 
-def resolve_config_path(path: str | os.PathLike) -> str:
-    """A config path as given, else the same name (or `NAME` -> `NAME.py`) in the repository's configs/."""
+def resolve_config_path(path: str | os.PathLike, configs_dirs: tuple[str, ...] = CONFIGS_DIRS) -> str:
+    """A config path as given, else the same name (or `NAME` -> `NAME.py`) among the shipped configs
+    (the first of `configs_dirs` that has it)."""
     path = os.fspath(path)
     if os.path.isfile(path):
         return path
     name = os.path.basename(path)
-    for candidate in (os.path.join(CONFIGS_DIR, name), os.path.join(CONFIGS_DIR, name + ".py")):
-        if os.path.isfile(candidate):
-            return candidate
-    raise ConfigError(f"{path}: config file not found (nor in {CONFIGS_DIR})")
+    for folder in configs_dirs:
+        for candidate in (os.path.join(folder, name), os.path.join(folder, name + ".py")):
+            if os.path.isfile(candidate):
+                return candidate
+    raise ConfigError(f"{path}: config file not found (nor among the shipped configs)")
 
 
 def load_config(path: str | os.PathLike, overrides: list[str] | tuple[str, ...] = ()) -> Config:
     """Runs `get_config()` from a Python config file, then applies `section.field=value` overrides.
 
-    `path` may also name a file of the repository's configs/ folder: `synthetic` or `nyu.py`.
+    `path` may also name a shipped config (`resolve_config_path`): `synthetic` or `nyu.py`.
     """
     path = resolve_config_path(path)
     spec = importlib.util.spec_from_file_location(f"_jaxdc_config_{abs(hash(path))}", path)

@@ -3,7 +3,7 @@ import dataclasses
 import pytest
 
 from jaxdc.config import (Config, ConfigError, apply_overrides, config_from_dict, config_to_dict,
-                          load_config)
+                          load_config, resolve_config_path)
 
 
 @pytest.mark.parametrize("name", ["synthetic", "nyu", "void"])
@@ -67,3 +67,30 @@ def test_dict_round_trip():
     with pytest.raises(ConfigError, match="unknown fields"):
         config_from_dict({**config_to_dict(config), "extra": 1})
     assert dataclasses.is_dataclass(config_from_dict({}))
+
+
+def test_config_and_every_section_are_frozen():
+    config = load_config("synthetic")
+    sections = [getattr(config, f.name) for f in dataclasses.fields(config) if dataclasses.is_dataclass(
+        getattr(config, f.name))]
+    assert len(sections) == 6
+    for obj in [config, *sections]:
+        name = dataclasses.fields(obj)[0].name
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(obj, name, getattr(obj, name))
+
+
+def test_shipped_configs_resolve_from_the_first_folder_that_has_them(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # from a folder without configs/, as after an install
+    source, installed = tmp_path / "source", tmp_path / "installed"
+    source.mkdir()
+    installed.mkdir()
+    (installed / "nyu.py").write_text("")
+    folders = (str(source), str(installed))
+    # A bare name, a name with .py and the default's relative path all find the installed copy.
+    for path in ("nyu", "nyu.py", "configs/nyu.py"):
+        assert resolve_config_path(path, folders) == str(installed / "nyu.py")
+    (source / "nyu.py").write_text("")
+    assert resolve_config_path("nyu", folders) == str(source / "nyu.py")
+    with pytest.raises(ConfigError, match="void: config file not found"):
+        resolve_config_path("void", folders)

@@ -1,5 +1,6 @@
 """End to end: the smoke demo (render -> poses -> train -> evaluate -> report), then `jaxdc eval` and
-`jaxdc complete` on what it produced. One demo run is shared by the tests of this module."""
+`jaxdc complete` on what it produced. One demo run is shared by the tests of this module; it is the
+demo of a regular (non-editable) install, run from an empty folder."""
 
 import json
 import math
@@ -11,7 +12,6 @@ import pytest
 from jaxdc.cli import main
 from jaxdc.errors import InputDataError
 from jaxdc.workflows.complete import complete_command
-from jaxdc.workflows.demo import run_demo
 from jaxdc.eval.pointcloud import read_ply
 
 ROWS = ("| Nearest fill |", "| Linear interpolation |", "| Morphological fill (Ku et al.) |",
@@ -19,10 +19,14 @@ ROWS = ("| Nearest fill |", "| Linear interpolation |", "| Morphological fill (K
 
 
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory):
-    out = tmp_path_factory.mktemp("demo")
-    report = run_demo(str(out), smoke=True)
-    return out, report
+def demo(installed_jaxdc, tmp_path_factory):
+    """(output folder, report path) of `jaxdc demo --smoke`, run where there is no configs/ folder."""
+    cwd = tmp_path_factory.mktemp("empty")
+    result = installed_jaxdc.run("demo", "--smoke", "--out", "demo", cwd=cwd)
+    assert result.returncode == 0, result.stderr[-4000:]
+    report = result.stdout.splitlines()[-1]
+    assert report.startswith("report: "), result.stdout[-2000:]
+    return cwd / "demo", report.removeprefix("report: ")
 
 
 def test_report_has_the_tables_pose_qc_and_figures(demo):
