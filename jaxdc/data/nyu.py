@@ -4,7 +4,7 @@ Layout: `<root>/<split>/<scene>/<NNNNN>.h5`, each file with `rgb` uint8 (3,480,6
 float32 (480,640) metres (0 = hole). The release has `train/<scene>/` and `val/official/` (the 654
 test images); split "test" reads `val/` when there is no `test/` folder.
 
-Protocol (DESIGN.md): bilinear resize 480x640 -> 240x320 (cv2.INTER_LINEAR, which at an exact factor
+Protocol (docs/data.md): bilinear resize 480x640 -> 240x320 (cv2.INTER_LINEAR, which at an exact factor
 of 1/2 averages each 2x2 block), then the centre crop 228 (rows) x 304 (cols). Depth is resized the
 same way but normalised by the resized validity, so holes neither pull valid depth towards 0 nor
 create half-depth pixels: a pixel is valid where any of its 2x2 block is, and holds the mean of the

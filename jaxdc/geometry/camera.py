@@ -1,6 +1,6 @@
 """Pinhole camera maths: pixel grid, back-projection, projection, rigid transforms, intrinsics scaling.
 
-Conventions (DESIGN.md): u = column, v = row, pixel centres at integer coordinates 0..W-1 and 0..H-1.
+Conventions (docs/conventions.md): u = column, v = row, pixel centres at integer coordinates 0..W-1 and 0..H-1.
 A pixel (u, v) with depth Z (metres, along the optical axis) back-projects to
 X = (u - cx) / fx * Z, Y = (v - cy) / fy * Z. K is per sample, shape (N, 3, 3), of the form
 [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (a skew entry K[0, 1] is ignored). T_ij (4x4) maps camera-i

@@ -3,7 +3,7 @@
 Keypoints of frame i get a depth from frame i's sparse map (`PoseConfig.depth_policy`) and are
 back-projected, at their sub-pixel positions, to 3-D points in camera i. Their SIFT matches in frame j
 are 2-D points. PnP on these 3-D/2-D pairs returns the rigid motion that takes camera-i coordinates to
-camera-j coordinates, which is exactly T_ij (DESIGN.md); nothing is inverted afterwards.
+camera-j coordinates, which is exactly T_ij (docs/conventions.md); nothing is inverted afterwards.
 
 Solver: `cv2.solvePnPRansac` with EPnP (default) as the minimal solver and an explicit inlier threshold,
 iteration count and confidence; OpenCV re-fits the winning hypothesis on all its inliers, then

@@ -153,7 +153,7 @@ class PairSolver:
 
 
 def _relative_pose(fi: _Frame, fj: _Frame) -> np.ndarray:
-    """T_ij = inv(P_j) @ P_i from the frames' camera-to-world poses (DESIGN.md)."""
+    """T_ij = inv(P_j) @ P_i from the frames' camera-to-world poses (docs/conventions.md)."""
     return np.linalg.inv(fj.cam_to_world) @ fi.cam_to_world
 
 

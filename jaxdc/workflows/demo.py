@@ -12,8 +12,8 @@ Stages (each timed; all outputs under `out`):
 5. `out/REPORT.md`: settings, timings, the pose QC, the tables, whether the model beats nearest and
    linear interpolation on RMSE, and the figures (qualitative grid, training curves).
 
-The full demo fits in 15 minutes on 2 CPU cores; `smoke=True` runs the same stages on tiny sizes
-in seconds (the test suite's end-to-end check).
+The full demo is sized for a 15-minute budget on 2 CPU cores (its measured run time is in
+docs/evaluation.md); `smoke=True` runs the same stages on tiny sizes (the test suite's end-to-end check).
 """
 
 from __future__ import annotations
@@ -47,8 +47,8 @@ class DemoPlan:
 
 # Many short sequences rather than a few long ones: 25 training rooms rather than 5 to learn from, and 5
 # held-out rooms (40 images) make the test mean less dependent on one room's layout. Training length:
-# one step of configs/synthetic.py (batch 4, 96x128) takes about 0.9 s on 2 cores, so 300 steps fit the
-# 15-minute budget next to rendering, poses and evaluation.
+# 300 steps fit the 15-minute budget next to rendering, poses and evaluation (step times of this config:
+# benchmarks/results/train_step.md).
 FULL = DemoPlan(scenes=30, test_scenes=5, frames=8, height=96, width=128, figure_images=4,
                 overrides=("train.num_steps=300", "train.checkpoint_every=100"))
 SMOKE = DemoPlan(scenes=2, test_scenes=1, frames=6, height=32, width=48, figure_images=2, overrides=(
