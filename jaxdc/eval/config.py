@@ -11,4 +11,6 @@ class EvalConfig:
     split: str = "test"  # dataset split evaluated
     sparsity: tuple[int, ...] = (500,)  # sparse points per image at test time (one table row each)
     seed: int = 1234  # per-image test draws are seeded from (seed, image index): reproducible tables
+    edge_threshold: float = 0.1  # edge band: relative gt depth jump between 4-neighbours that is a discontinuity
+    edge_band_px: int = 3  # edge band: pixels (square, Chebyshev distance) around a discontinuity pixel
     ablation_sparsity: tuple[int, ...] = (200, 500, 800)  # `jaxdc ablate`: train (= test) points per variant

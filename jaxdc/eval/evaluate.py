@@ -28,7 +28,7 @@ from flax import nnx
 from jaxdc.config import Config, config_to_dict
 from jaxdc.errors import InputDataError
 from jaxdc.eval.baselines import BASELINE_LABELS, BASELINES
-from jaxdc.eval.metrics import MetricAccumulator, Protocol, get_protocol
+from jaxdc.eval.metrics import EdgeBand, MetricAccumulator, Protocol, get_protocol
 from jaxdc.eval.tables import Table, ablation_table, comparison_table, sparsity_table, tables_markdown
 from jaxdc.model import scaffold_depth
 
@@ -99,7 +99,8 @@ def classical_rows(networks: list[Network]) -> dict[str, Callable]:
 
 
 def evaluate_batches(batches: Iterable[dict[str, np.ndarray]], networks: list[Network], protocol: Protocol,
-                     baselines: dict[str, Callable] | None = None) -> dict[str, MetricAccumulator]:
+                     baselines: dict[str, Callable] | None = None, band: EdgeBand | None = None
+                     ) -> dict[str, MetricAccumulator]:
     """Scores every method on every batch.
 
     Args:
@@ -108,14 +109,14 @@ def evaluate_batches(batches: Iterable[dict[str, np.ndarray]], networks: list[Ne
       networks: the trained networks (each gives a D0 row and a final row).
       protocol: valid range and units.
       baselines: row label -> fill function (sparse (H,W), rgb) -> (H,W); default: `classical_rows(networks)`.
+      band: the ground-truth edge band of the edge metrics (default `EdgeBand()`).
     Returns:
       {row label: accumulator}, in table order: baselines, then per network D0 and final.
     """
     baselines = classical_rows(networks) if baselines is None else baselines
-    scores = {label: MetricAccumulator(protocol) for label in baselines}
-    for net in networks:
-        scores[net.label + D0_SUFFIX] = MetricAccumulator(protocol)
-        scores[net.label] = MetricAccumulator(protocol)
+    band = EdgeBand() if band is None else band
+    labels = list(baselines) + [label for net in networks for label in (net.label + D0_SUFFIX, net.label)]
+    scores = {label: MetricAccumulator(protocol, band) for label in labels}
     for batch in batches:
         # Padded rows (index -1) only fill the last batch up to the fixed jit shape: not scored.
         n = int(np.sum(np.asarray(batch["index"]) >= 0))
@@ -145,10 +146,11 @@ def evaluate_networks(networks: list[Network], data: str, protocol: str | None =
     protocol_ = get_protocol(protocol or first.eval.protocol)
     sparsities = tuple(sparsity or first.eval.sparsity)
     split = split or first.eval.split
+    band = EdgeBand(first.eval.edge_threshold, first.eval.edge_band_px)
     entries = []
     for points in sparsities:
         batches = make_eval_batches(first, data, split, points)
-        for label, acc in evaluate_batches(batches, networks, protocol_).items():
+        for label, acc in evaluate_batches(batches, networks, protocol_, band=band).items():
             net = next((n for n in networks if label in (n.label, n.label + D0_SUFFIX)), None)
             entries.append({
                 "method": label, "sparsity": points, "num_images": acc.count, "skipped_images": acc.skipped,
@@ -160,7 +162,7 @@ def evaluate_networks(networks: list[Network], data: str, protocol: str | None =
             })
     record = {
         "data": os.fspath(data), "split": split, "protocol": dataclasses.asdict(protocol_),
-        "sparsities": list(sparsities),
+        "sparsities": list(sparsities), "edge_band": dataclasses.asdict(band),
         "networks": [{"label": n.label, "checkpoint": n.checkpoint, "flags": n.flags(),
                       "config": config_to_dict(n.config)} for n in networks],
         "results": entries,
@@ -187,6 +189,10 @@ def build_tables(record: dict[str, Any], dataset: str | None = None) -> list[Tab
             tables.append(ablation_table(rows, protocol, num_images, points, dataset))
     if len(sparsities) > 1:
         tables.append(sparsity_table(entries, protocol, num_images, dataset))
+    if "edge_band" in record:
+        note = EdgeBand(**record["edge_band"]).describe()
+        for table in tables:
+            table.caption = f"{table.caption} {note[0].upper()}{note[1:]}."
     return tables
 
 

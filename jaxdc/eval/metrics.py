@@ -23,6 +23,15 @@ Protocols fix which ground-truth pixels count and the reporting units:
 
 Predictions are clamped below at ``PRED_FLOOR_M`` (1 mm) before scoring, so a method that leaves a
 hole (depth 0) gets a large but finite inverse error instead of infinity.
+
+Edge band (`EdgeBand`, where propagation and 3-D neighbours should matter): a valid pixel is a depth
+discontinuity when the ground truth of one of its 4-neighbours (also valid) differs from its own by more
+than `threshold` relative to the nearer of the two, |g_p - g_q| > threshold * min(g_p, g_q); both pixels of
+such a pair are discontinuity pixels. The band is every valid pixel within `radius` pixels (Chebyshev
+distance: a (2 radius + 1)^2 square) of a discontinuity pixel; "rest" is every other valid pixel.
+edge_mae / edge_rmse and rest_mae / rest_rmse are MAE / RMSE over those two sets (same units). An image
+without a band pixel (or without a rest pixel) gives no value for that pair; their dataset score is the
+mean over the images that have one (absent when none has).
 """
 
 from __future__ import annotations
@@ -31,6 +40,7 @@ import dataclasses
 import math
 
 import numpy as np
+from scipy import ndimage
 
 from jaxdc.errors import InputDataError
 
@@ -40,7 +50,12 @@ METRIC_NAMES = ("mae", "rmse", "imae", "irmse", "absrel", "delta1", "delta2", "d
 # Headers as the paper's tables print them; lower is better for the first five.
 METRIC_LABELS = {"mae": "MAE", "rmse": "RMSE", "imae": "iMAE", "irmse": "iRMSE", "absrel": "AbsREL",
                  "delta1": "δ<1.25", "delta2": "δ<1.25²", "delta3": "δ<1.25³"}
-LOWER_IS_BETTER = ("mae", "rmse", "imae", "irmse", "absrel")
+EDGE_METRIC_NAMES = ("edge_mae", "edge_rmse", "rest_mae", "rest_rmse")  # MAE / RMSE in and off the edge band
+TABLE_METRIC_NAMES = METRIC_NAMES + EDGE_METRIC_NAMES  # every eval table's metric columns, in this order
+METRIC_LABELS.update({"edge_mae": "Edge MAE", "edge_rmse": "Edge RMSE", "rest_mae": "Rest MAE",
+                      "rest_rmse": "Rest RMSE"})
+LOWER_IS_BETTER = ("mae", "rmse", "imae", "irmse", "absrel") + EDGE_METRIC_NAMES
+DEPTH_UNIT_METRICS = ("mae", "rmse") + EDGE_METRIC_NAMES  # reported in the protocol's depth unit
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,6 +92,35 @@ def get_protocol(name: str) -> Protocol:
     return PROTOCOLS[name]
 
 
+@dataclasses.dataclass(frozen=True)
+class EdgeBand:
+    """Which pixels lie at a ground-truth depth discontinuity (module docstring)."""
+
+    threshold: float = 0.1  # relative depth jump between 4-neighbours that makes a discontinuity
+    radius: int = 3  # pixels (Chebyshev distance) around a discontinuity pixel that belong to the band
+
+    def describe(self) -> str:
+        """One line for table captions."""
+        return (f"edge band: pixels within {self.radius} px of a ground-truth depth jump of more than "
+                f"{100 * self.threshold:g} % between 4-neighbours; rest: the other valid pixels")
+
+
+def depth_edge_band(gt: np.ndarray, valid: np.ndarray, band: EdgeBand) -> np.ndarray:
+    """Edge-band mask (H, W) bool of a ground-truth map gt (H, W) metres with valid (H, W) bool (module docstring)."""
+    gt = np.where(valid, gt, 0.0)
+    edges = np.zeros(gt.shape, bool)
+    for axis in (0, 1):  # vertical, then horizontal neighbour pairs
+        first = (slice(None, -1), slice(None)) if axis == 0 else (slice(None), slice(None, -1))
+        second = (slice(1, None), slice(None)) if axis == 0 else (slice(None), slice(1, None))
+        a, b = gt[first], gt[second]
+        jump = valid[first] & valid[second] & (np.abs(a - b) > band.threshold * np.minimum(a, b))
+        edges[first] |= jump
+        edges[second] |= jump
+    size = 2 * band.radius + 1
+    edges = ndimage.binary_dilation(edges, structure=np.ones((size, size), bool))
+    return edges & valid
+
+
 def _as_map(x, name: str) -> np.ndarray:
     x = np.asarray(x, dtype=np.float64)
     if x.ndim == 3 and x.shape[-1] == 1:
@@ -86,16 +130,17 @@ def _as_map(x, name: str) -> np.ndarray:
     return x
 
 
-def image_metrics(pred, gt, protocol: Protocol) -> dict[str, float] | None:
+def image_metrics(pred, gt, protocol: Protocol, band: EdgeBand | None = None) -> dict[str, float] | None:
     """Metrics of one image.
 
     Args:
       pred: predicted depth (H,W) or (H,W,1), metres.
       gt: ground-truth depth, same shape, metres, 0 = no value.
       protocol: valid range and units.
+      band: with it, also the EDGE_METRIC_NAMES that the image has pixels for (module docstring).
     Returns:
-      {name: value} for every name in METRIC_NAMES, in the protocol's units; None if the image has
-      no valid ground-truth pixel.
+      {name: value} for every name in METRIC_NAMES (and the edge metrics), in the protocol's units;
+      None if the image has no valid ground-truth pixel.
     """
     pred, gt = _as_map(pred, "prediction"), _as_map(gt, "ground truth")
     if pred.shape != gt.shape:
@@ -110,7 +155,7 @@ def image_metrics(pred, gt, protocol: Protocol) -> dict[str, float] | None:
     err = p - g
     inv_err = 1.0 / p - 1.0 / g
     ratio = np.maximum(p / g, g / p)
-    return {
+    scores = {
         "mae": float(np.mean(np.abs(err)) * protocol.depth_scale),
         "rmse": float(np.sqrt(np.mean(err ** 2)) * protocol.depth_scale),
         "imae": float(np.mean(np.abs(inv_err)) * protocol.inverse_scale),
@@ -120,19 +165,27 @@ def image_metrics(pred, gt, protocol: Protocol) -> dict[str, float] | None:
         "delta2": float(np.mean(ratio < 1.25 ** 2)),
         "delta3": float(np.mean(ratio < 1.25 ** 3)),
     }
+    if band is not None:
+        in_band = depth_edge_band(gt, valid, band)[valid]
+        for prefix, chosen in (("edge", in_band), ("rest", ~in_band)):
+            if chosen.any():
+                scores[f"{prefix}_mae"] = float(np.mean(np.abs(err[chosen])) * protocol.depth_scale)
+                scores[f"{prefix}_rmse"] = float(np.sqrt(np.mean(err[chosen] ** 2)) * protocol.depth_scale)
+    return scores
 
 
 class MetricAccumulator:
-    """Collects per-image metrics of one method and averages them over images."""
+    """Collects per-image metrics of one method and averages them over images (edge metrics with `band`)."""
 
-    def __init__(self, protocol: Protocol):
+    def __init__(self, protocol: Protocol, band: EdgeBand | None = None):
         self.protocol = protocol
+        self.band = band
         self.per_image: list[dict[str, float]] = []
         self.skipped = 0  # images without a valid ground-truth pixel
 
     def add(self, pred, gt) -> None:
         """Adds one image: pred, gt (H,W) or (H,W,1), metres."""
-        scores = image_metrics(pred, gt, self.protocol)
+        scores = image_metrics(pred, gt, self.protocol, self.band)
         if scores is None:
             self.skipped += 1
         else:
@@ -149,7 +202,13 @@ class MetricAccumulator:
         return len(self.per_image)
 
     def mean(self) -> dict[str, float]:
-        """{name: mean over images} for every name in METRIC_NAMES."""
+        """{name: mean over images} for every name in METRIC_NAMES, and for each edge metric the mean over
+        the images that have it (left out when none has)."""
         if not self.per_image:
             raise InputDataError("evaluation", "no image had a valid ground-truth pixel")
-        return {name: float(np.mean([s[name] for s in self.per_image])) for name in METRIC_NAMES}
+        means = {}
+        for name in TABLE_METRIC_NAMES:
+            values = [s[name] for s in self.per_image if name in s]
+            if values:
+                means[name] = float(np.mean(values))
+        return means

@@ -1,6 +1,7 @@
 """Result tables laid out like the paper's, as Markdown and as JSON-ready dicts.
 
-Three layouts, each with the eight metrics of `jaxdc.eval.metrics` as its last columns:
+Three layouts, each with the metrics of `jaxdc.eval.metrics` as its last columns (the paper's eight, then
+MAE / RMSE in the ground-truth edge band and off it; a value a method lacks prints as "–"):
 
 - comparison (paper Tables 1/2): Method | Type | metrics; one row per method.
 - ablation (Tables 3/4): Method | Attention | 3-D perception | Geometry consistency | metrics; a tick
@@ -16,9 +17,10 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from jaxdc.eval.metrics import LOWER_IS_BETTER, METRIC_LABELS, METRIC_NAMES, Protocol
+from jaxdc.eval.metrics import DEPTH_UNIT_METRICS, LOWER_IS_BETTER, METRIC_LABELS, TABLE_METRIC_NAMES, Protocol
 
 TICK = "✓"
+MISSING = "–"  # a metric a row has no value for (e.g. no test image had an edge-band pixel)
 
 
 @dataclasses.dataclass
@@ -35,31 +37,34 @@ class Table:
 
     def metric_headers(self) -> list[str]:
         """Metric column headers with units, e.g. 'RMSE [mm]'."""
-        units = {"mae": self.protocol.depth_unit, "rmse": self.protocol.depth_unit,
-                 "imae": self.protocol.inverse_unit, "irmse": self.protocol.inverse_unit}
-        return [f"{METRIC_LABELS[m]} [{units[m]}]" if m in units else METRIC_LABELS[m] for m in METRIC_NAMES]
+        units = {"imae": self.protocol.inverse_unit, "irmse": self.protocol.inverse_unit}
+        units.update({name: self.protocol.depth_unit for name in DEPTH_UNIT_METRICS})
+        return [f"{METRIC_LABELS[m]} [{units[m]}]" if m in units else METRIC_LABELS[m] for m in TABLE_METRIC_NAMES]
 
     def _format(self, name: str, value: float) -> str:
         if name.startswith("delta"):
             return f"{value:.3f}"
-        scale = self.protocol.depth_scale if name in ("mae", "rmse") else self.protocol.inverse_scale
+        scale = self.protocol.depth_scale if name in DEPTH_UNIT_METRICS else self.protocol.inverse_scale
         # Four decimals in m and 1/m (the paper's precision); two in mm and 1/km.
         return f"{value:.4f}" if name == "absrel" or scale == 1.0 else f"{value:.2f}"
 
     def markdown(self) -> str:
         """The table as Markdown: a heading, the caption and a pipe table with the best values bold."""
         best = {}
-        for name in METRIC_NAMES:
-            values = [metrics[name] for _, metrics in self.rows]
+        for name in TABLE_METRIC_NAMES:
+            values = [metrics[name] for _, metrics in self.rows if name in metrics]
             if values:
                 best[name] = min(values) if name in LOWER_IS_BETTER else max(values)
         header = list(self.key_headers) + self.metric_headers()
         lines = [f"### {self.title}", "", self.caption, "",
                  "| " + " | ".join(header) + " |",
-                 "|" + "|".join([" --- "] * len(self.key_headers) + [" ---: "] * len(METRIC_NAMES)) + "|"]
+                 "|" + "|".join([" --- "] * len(self.key_headers) + [" ---: "] * len(TABLE_METRIC_NAMES)) + "|"]
         for keys, metrics in self.rows:
             cells = list(keys)
-            for name in METRIC_NAMES:
+            for name in TABLE_METRIC_NAMES:
+                if name not in metrics:
+                    cells.append(MISSING)
+                    continue
                 text = self._format(name, metrics[name])
                 # Compare formatted values so that ties at the printed precision are all bold.
                 cells.append(f"**{text}**" if text == self._format(name, best[name]) else text)
@@ -85,7 +90,7 @@ def comparison_table(entries: list[dict], protocol: Protocol, num_images: int, s
 
     Args:
       entries: dicts with `method` (row label), `type` (e.g. "U" self-supervised, "classical") and
-        `metrics` ({name: value} for every name in METRIC_NAMES).
+        `metrics` ({name: value} for names of TABLE_METRIC_NAMES).
       protocol, num_images, sparsity (sparse points per test image), dataset: stated in the caption.
     """
     rows = [((e["method"], e["type"]), e["metrics"]) for e in entries]

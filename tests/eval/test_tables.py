@@ -1,6 +1,6 @@
 import json
 
-from jaxdc.eval.metrics import METRIC_NAMES, get_protocol
+from jaxdc.eval.metrics import EDGE_METRIC_NAMES, METRIC_NAMES, get_protocol
 from jaxdc.eval.tables import TICK, ablation_table, comparison_table, sparsity_table, tables_markdown
 
 
@@ -17,8 +17,8 @@ def test_comparison_table_rows_caption_and_bold_best():
     assert "7 test images" in text and "500 sparse points" in text and "protocol `nyu`" in text
     assert lines[4].startswith("| Method | Type | MAE [m] | RMSE [m] | iMAE [1/m] | iRMSE [1/m] | AbsREL |")
     # Ours has lower errors (bold) but lower deltas too: the deltas' best is Nearest fill's.
-    assert lines[6] == "| Nearest fill | classical | 0.2000 | 0.4000 | 0.6000 | 0.8000 | 1.0000 | **1.200** | **1.400** | **1.600** |"
-    assert lines[7] == "| Ours | U | **0.1000** | **0.2000** | **0.3000** | **0.4000** | **0.5000** | 0.600 | 0.700 | 0.800 |"
+    assert lines[6] == "| Nearest fill | classical | 0.2000 | 0.4000 | 0.6000 | 0.8000 | 1.0000 | **1.200** | **1.400** | **1.600** | – | – | – | – |"
+    assert lines[7] == "| Ours | U | **0.1000** | **0.2000** | **0.3000** | **0.4000** | **0.5000** | 0.600 | 0.700 | 0.800 | – | – | – | – |"
     record = json.loads(json.dumps(table.to_dict()))
     assert record["num_images"] == 7 and record["protocol"]["name"] == "nyu"
     assert record["rows"][1] == {"Method": "Ours", "Type": "U", "metrics": _metrics(1.0)}
@@ -53,3 +53,13 @@ def test_sparsity_table_and_document():
     assert [line.split(" | ")[0] for line in lines[6:]] == ["| 200", "| 500", "| 800"]
     doc = tables_markdown([table, table], heading="Results")
     assert doc.startswith("# Results\n") and doc.count("### Sparsity study") == 2
+
+
+def test_edge_band_columns_with_units_and_missing_values():
+    with_band = dict(_metrics(1.0), **{name: 0.01 * (i + 1) for i, name in enumerate(EDGE_METRIC_NAMES)})
+    entries = [{"method": "Linear interpolation", "type": "classical", "metrics": with_band},
+               {"method": "Old run", "type": "U", "metrics": _metrics(1.0)}]  # a record without edge metrics
+    lines = comparison_table(entries, get_protocol("void"), 2, 500, "VOID").markdown().splitlines()
+    assert lines[4].endswith("| Edge MAE [mm] | Edge RMSE [mm] | Rest MAE [mm] | Rest RMSE [mm] |")
+    assert lines[6].endswith("| **0.01** | **0.02** | **0.03** | **0.04** |")
+    assert lines[7].endswith("| – | – | – | – |")
