@@ -50,7 +50,15 @@ def test_eval_command_reproduces_the_demo_numbers(demo, tmp_path):
     first = json.loads((out / "eval" / "results.json").read_text())["results"]
     # Fixed sparse maps and a deterministic network: identical numbers, not merely close ones.
     assert [(e["method"], e["metrics"]) for e in again] == [(e["method"], e["metrics"]) for e in first]
-    assert (tmp_path / "tables.md").read_text().count("| Ours |") == 1
+    tables = (tmp_path / "tables.md").read_text()
+    assert tables.count("| Ours |") == 1 and "| Edge MAE [m] |" in tables
+    record = json.loads((tmp_path / "results.json").read_text())
+    assert {"edge_mae", "rest_mae"} <= set(record["results"][-1]["metrics"])  # Ours: the test rooms have edges
+    (diagnosed,) = record["diagnostics"]
+    steps = record["networks"][0]["config"]["model"]["propagation_steps"]
+    assert diagnosed["method"] == "Ours" and diagnosed["num_images"] == 6
+    assert all(len(diagnosed[name]) == steps for name in ("change_m", "self_weight", "entropy"))
+    assert tables.count("### Propagation diagnostics of Ours") == 1
 
 
 def test_complete_writes_depth_png_colour_map_and_point_cloud(demo, tmp_path, capsys):

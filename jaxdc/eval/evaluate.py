@@ -10,7 +10,9 @@ Rows of every table: the classical baselines (nearest, linear, morphological, an
 interpolation the network is fed when `model.scaffold` is on), then for each checkpoint its D0 (the encoder-decoder's depth before propagation) and its final prediction.
 Output: `<out>/results.json` (every number, plus the tables as records) and `<out>/tables.md`:
 one comparison table (paper Table 1/2) per sparsity; with several checkpoints an ablation table
-(Table 3/4) per sparsity; with several sparsities a sparsity table (Table 5/6).
+(Table 3/4) per sparsity; with several sparsities a sparsity table (Table 5/6). With `eval.diagnostics`
+(default on) also each network's propagation diagnostics per sparsity (`jaxdc.model.diagnostics`: per
+step the mean depth change, self weight and attention entropy), one more pass over the batches.
 """
 
 from __future__ import annotations
@@ -29,8 +31,9 @@ from jaxdc.config import Config, config_to_dict
 from jaxdc.errors import InputDataError
 from jaxdc.eval.baselines import BASELINE_LABELS, BASELINES
 from jaxdc.eval.metrics import EdgeBand, MetricAccumulator, Protocol, get_protocol
-from jaxdc.eval.tables import Table, ablation_table, comparison_table, sparsity_table, tables_markdown
-from jaxdc.model import scaffold_depth
+from jaxdc.eval.tables import Table, ablation_table, comparison_table, propagation_table, sparsity_table, \
+    tables_markdown
+from jaxdc.model import diagnostics, scaffold_depth
 
 D0_SUFFIX = " D0 (no propagation)"
 
@@ -130,6 +133,27 @@ def evaluate_batches(batches: Iterable[dict[str, np.ndarray]], networks: list[Ne
     return scores
 
 
+def diagnose_batches(batches: Iterable[dict[str, np.ndarray]], networks: list[Network]) -> dict[str, dict]:
+    """Each network's propagation diagnostics on the batches of `evaluate_batches` (padding rows left out).
+
+    Returns {network label: {"num_images": n, name: [mean over images of step t, for t = 1 .. T]}} for every
+    name in `diagnostics.DIAGNOSTIC_NAMES` (change_m in metres).
+    """
+    per_image = {net.label: {name: [] for name in diagnostics.DIAGNOSTIC_NAMES} for net in networks}
+    for batch in batches:
+        n = int(np.sum(np.asarray(batch["index"]) >= 0))
+        for net in networks:
+            values = diagnostics.diagnose(net.model, batch["rgb"], batch["sparse"], batch["K"])
+            for name, rows in per_image[net.label].items():
+                rows.append(values[name][:n])
+    summary = {}
+    for label, values in per_image.items():
+        stacked = {name: np.concatenate(rows) for name, rows in values.items()}
+        summary[label] = {"num_images": len(stacked["change_m"]),
+                          **{name: [float(v) for v in rows.mean(axis=0)] for name, rows in stacked.items()}}
+    return summary
+
+
 def evaluate_networks(networks: list[Network], data: str, protocol: str | None = None,
                       sparsity: tuple[int, ...] | None = None, split: str | None = None) -> dict[str, Any]:
     """Evaluates networks and baselines on `data` at each sparsity; returns the results record.
@@ -147,9 +171,13 @@ def evaluate_networks(networks: list[Network], data: str, protocol: str | None =
     sparsities = tuple(sparsity or first.eval.sparsity)
     split = split or first.eval.split
     band = EdgeBand(first.eval.edge_threshold, first.eval.edge_band_px)
-    entries = []
+    entries, diagnosed = [], []
     for points in sparsities:
         batches = make_eval_batches(first, data, split, points)
+        if first.eval.diagnostics:
+            checkpoints = {net.label: net.checkpoint for net in networks}
+            diagnosed += [{"method": label, "sparsity": points, "checkpoint": checkpoints[label], **values}
+                          for label, values in diagnose_batches(batches, networks).items()]
         for label, acc in evaluate_batches(batches, networks, protocol_, band=band).items():
             net = next((n for n in networks if label in (n.label, n.label + D0_SUFFIX)), None)
             entries.append({
@@ -165,7 +193,7 @@ def evaluate_networks(networks: list[Network], data: str, protocol: str | None =
         "sparsities": list(sparsities), "edge_band": dataclasses.asdict(band),
         "networks": [{"label": n.label, "checkpoint": n.checkpoint, "flags": n.flags(),
                       "config": config_to_dict(n.config)} for n in networks],
-        "results": entries,
+        "results": entries, "diagnostics": diagnosed,
     }
     record["tables"] = [t.to_dict() for t in build_tables(record)]
     return record
@@ -174,7 +202,7 @@ def evaluate_networks(networks: list[Network], data: str, protocol: str | None =
 def build_tables(record: dict[str, Any], dataset: str | None = None) -> list[Table]:
     """The paper-style tables of a results record (see the module docstring for which)."""
     protocol = Protocol(**record["protocol"])
-    dataset = dataset or f"{os.path.basename(os.path.normpath(record['data']))} ({record['split']} split)"
+    dataset = dataset or _dataset_label(record)
     entries = record["results"]
     sparsities = record["sparsities"]
     num_images = max(e["num_images"] for e in entries)
@@ -196,15 +224,27 @@ def build_tables(record: dict[str, Any], dataset: str | None = None) -> list[Tab
     return tables
 
 
+def _dataset_label(record: dict[str, Any]) -> str:
+    return f"{os.path.basename(os.path.normpath(record['data']))} ({record['split']} split)"
+
+
+def diagnostics_markdown(record: dict[str, Any]) -> str:
+    """The propagation-diagnostics tables of a results record ("" when it has none)."""
+    protocol = Protocol(**record["protocol"])
+    return "\n".join(propagation_table(entry, protocol, _dataset_label(record))
+                     for entry in record.get("diagnostics", []))
+
+
 def write_results(record: dict[str, Any], out: str | os.PathLike, heading: str = "Evaluation") -> tuple[str, str]:
-    """Writes `<out>/results.json` and `<out>/tables.md`; returns both paths."""
+    """Writes `<out>/results.json` and `<out>/tables.md` (tables, then the diagnostics); returns both paths."""
     os.makedirs(out, exist_ok=True)
     json_path = os.path.join(out, "results.json")
     md_path = os.path.join(out, "tables.md")
     with open(json_path, "w") as f:
         json.dump(record, f, indent=2, sort_keys=True)
     with open(md_path, "w") as f:
-        f.write(tables_markdown(build_tables(record), heading=heading))
+        f.write("\n".join(part for part in (tables_markdown(build_tables(record), heading=heading),
+                                            diagnostics_markdown(record)) if part))
     return json_path, md_path
 
 

@@ -136,3 +136,22 @@ def tables_markdown(tables: list[Table], heading: str | None = None) -> str:
     parts = [f"# {heading}\n"] if heading else []
     parts += [t.markdown() for t in tables]
     return "\n".join(parts)
+
+
+def propagation_table(entry: dict, protocol: Protocol, dataset: str) -> str:
+    """Markdown of one network's propagation diagnostics (`jaxdc.model.diagnostics`), one row per step.
+
+    entry: `method`, `sparsity`, `num_images` and per-step lists `change_m` (metres), `self_weight`, `entropy`
+    (nats), as `jaxdc.eval.evaluate` records them.
+    """
+    scale = protocol.depth_scale
+    digits = 4 if scale == 1.0 else 2
+    lines = [f"### Propagation diagnostics of {entry['method']} on {dataset}, {entry['sparsity']} sparse points", "",
+             f"{entry['num_images']} images; per image the mean over pixels, then the mean over images. d_0 is D0 "
+             "with the sparse points re-inserted (the propagation's input); the entropy of the weights over the self "
+             "slot and the valid neighbours is in nats (uniform weights over k + 1 slots give log(k + 1)).", "",
+             f"| Step | mean abs(d_t − d_t−1) [{protocol.depth_unit}] | mean self weight β_ii | mean attention entropy |",
+             "| ---: | ---: | ---: | ---: |"]
+    for t, (change, weight, entropy) in enumerate(zip(entry["change_m"], entry["self_weight"], entry["entropy"])):
+        lines.append(f"| {t + 1} | {change * scale:.{digits}f} | {weight:.3f} | {entropy:.3f} |")
+    return "\n".join(lines) + "\n"

@@ -105,7 +105,7 @@ class Propagation(nnx.Module):
         Returns:
           (T, N, H, W, 1) float32 depth after each step.
         """
-        depth = self._insert_sparse(depth, sparse)
+        depth = self.insert_sparse(depth, sparse)
         # The step body is traced twice, for a lax.scan over the first T - 1 steps and for the last step
         # (compile time independent of T). Only depths are returned, so the last step's new features are
         # dead code: called on its own rather than as a scan iteration, its phi branch is dropped, in the
@@ -126,7 +126,8 @@ class Propagation(nnx.Module):
         _, last = body(carry, None)
         return jnp.concatenate(depths + [last[None]])
 
-    def _insert_sparse(self, depth: jax.Array, sparse: jax.Array) -> jax.Array:
+    def insert_sparse(self, depth: jax.Array, sparse: jax.Array) -> jax.Array:
+        """depth (N,H,W,1) with the sparse measurements (N,H,W,1) re-inserted when replace_sparse (else as is)."""
         return jnp.where(sparse > 0, sparse, depth) if self.replace_sparse else depth
 
     def neighbours(self, depth: jax.Array, K: jax.Array
@@ -150,6 +151,13 @@ class Propagation(nnx.Module):
         positions = jnp.broadcast_to(grid, (n, height, width, POSITION_DIMS))
         return nbrs.index, nbrs.valid, positions, jnp.full((1, 1, 1, 1), 1.0 / extent)
 
+    def _broadcast_neighbours(self, depth: jax.Array, K: jax.Array
+                              ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+        """`neighbours` with index, valid (N, H, W, k) and scale (N, H, W, 1) broadcast to the batch."""
+        index, valid, positions, scale = self.neighbours(depth, K)
+        index = jnp.broadcast_to(index, depth.shape[:3] + (self.k,))
+        return index, jnp.broadcast_to(valid, index.shape), positions, jnp.broadcast_to(scale, depth.shape)
+
     def _weights(self, logits: jax.Array | None, valid: jax.Array) -> jax.Array:
         """beta (N, H, W, 1 + k) over [self, neighbours]: softmax of logits, or uniform when attention is off."""
         mask = jnp.concatenate([jnp.ones(valid.shape[:-1] + (1,), bool), valid], axis=-1)
@@ -160,13 +168,10 @@ class Propagation(nnx.Module):
     def step(self, x: jax.Array, depth: jax.Array, sparse: jax.Array, K: jax.Array, per_edge: bool = False
              ) -> tuple[jax.Array, jax.Array]:
         """One propagation step: (x (N,H,W,C), depth (N,H,W,1)) -> (x', depth')."""
-        index, valid, positions, scale = self.neighbours(depth, K)
-        index = jnp.broadcast_to(index, depth.shape[:3] + (self.k,))
-        valid = jnp.broadcast_to(valid, index.shape)
-        scale = jnp.broadcast_to(scale, depth.shape)
+        index, valid, positions, scale = self._broadcast_neighbours(depth, K)
         run = self._step_per_edge if per_edge else self._step_efficient
         x_new, d_new = run(x, depth, index, valid, positions, scale)
-        return x_new, self._insert_sparse(d_new, sparse)
+        return x_new, self.insert_sparse(d_new, sparse)
 
     @staticmethod
     def _mix(beta: jax.Array, v_i: jax.Array, v_j: jax.Array) -> jax.Array:
@@ -177,20 +182,34 @@ class Propagation(nnx.Module):
         """
         return beta[..., 0:1] * v_i + jnp.einsum("...k,...kf->...f", beta[..., 1:], v_j)
 
-    def _step_per_edge(self, x, depth, index, valid, positions, scale):
-        """Reference form: gather x_j, concatenate the edge inputs, run psi and phi on every edge."""
+    def _per_edge_attention(self, x, depth, index, valid, positions, scale):
+        """Reference form's edge inputs and weights: x_i, x_j (..., k, C), d_j (..., k, 1), e (..., k, 3), beta."""
         c = x.shape[-1]
         gathered = gather_neighbours(jnp.concatenate([x, depth, positions], axis=-1), index)
         x_j, d_j, p_j = gathered[..., :c], gathered[..., c:c + 1], gathered[..., c + 1:]
         e = (p_j - positions[..., None, :]) * scale[..., None, :]
         x_i = jnp.broadcast_to(x[..., None, :], x_j.shape)
-        zeros_x, zeros_e = jnp.zeros_like(x), jnp.zeros_like(positions)
         logits = None
         if self.psi is not None:
-            self_logit = self.psi(jnp.concatenate([x, x, zeros_e], axis=-1))
+            self_logit = self.psi(jnp.concatenate([x, x, jnp.zeros_like(positions)], axis=-1))
             edge_logit = self.psi(jnp.concatenate([x_i, x_j, e], axis=-1))[..., 0]
             logits = jnp.concatenate([self_logit, edge_logit], axis=-1)
-        beta = self._weights(logits, valid)
+        return x_i, x_j, d_j, e, self._weights(logits, valid)
+
+    def attention_weights(self, x: jax.Array, depth: jax.Array, K: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """The weights one step would use on (x (N,H,W,C), depth (N,H,W,1) metres), by the per-edge form.
+
+        Returns (beta, mask), both (N, H, W, 1 + k) over [self, neighbours]: beta float32 (0 at an invalid
+        slot), mask bool (the self slot and the valid neighbour slots). For diagnostics, not for training.
+        """
+        index, valid, positions, scale = self._broadcast_neighbours(depth, K)
+        beta = self._per_edge_attention(x, depth, index, valid, positions, scale)[-1]
+        return beta, jnp.concatenate([jnp.ones(valid.shape[:-1] + (1,), bool), valid], axis=-1)
+
+    def _step_per_edge(self, x, depth, index, valid, positions, scale):
+        """Reference form: gather x_j, concatenate the edge inputs, run psi and phi on every edge."""
+        x_i, x_j, d_j, e, beta = self._per_edge_attention(x, depth, index, valid, positions, scale)
+        zeros_x, zeros_e = jnp.zeros_like(x), jnp.zeros_like(positions)
         phi_self = self.phi(jnp.concatenate([x, zeros_x, zeros_e], axis=-1))
         phi_edge = self.phi(jnp.concatenate([x_i, x_j - x_i, e], axis=-1))
         return self._mix(beta, phi_self, phi_edge), self._mix(beta, depth, d_j)

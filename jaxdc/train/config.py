@@ -13,6 +13,7 @@ class TrainConfig:
     epochs: float = 60.0  # training length in epochs (num_steps wins when > 0)
     num_steps: int = 0  # training length in steps; 0 = derive from epochs
     log_every: int = 10  # steps between JSON metric lines
+    diagnostics_images: int = 2  # first images of each logged batch the propagation diagnostics run on (0 = off)
     checkpoint_every: int = 200  # steps between orbax checkpoints
     max_checkpoints: int = 2  # checkpoints kept on disk
     workdir: str = "runs/synthetic"  # metrics.jsonl, checkpoints/ and config.json go here

@@ -3,7 +3,9 @@
 Every `train.log_every` steps (and at the last step) one JSON line goes to <workdir>/metrics.jsonl: the
 step, the mean of every step metric over the steps since the previous line (`skipped` and
 `learning_rate` are the latest values), images_per_sec and seconds_per_step of that window (the first
-window includes compilation). TensorBoard scalars go to <workdir>/tensorboard when the `tensorboard`
+window includes compilation), and the propagation diagnostics (`jaxdc.model.diagnostics`: prop<t>_change_m,
+prop<t>_self_weight, prop<t>_entropy per step t) of the updated model on the first `train.diagnostics_images`
+images of that step's batch, with all their sparse points (outside the jitted step; single-process runs). TensorBoard scalars go to <workdir>/tensorboard when the `tensorboard`
 package is installed (nothing otherwise). Checkpoints every `train.checkpoint_every` steps and at the end
 (layout: `jaxdc.train.checkpoint`).
 
@@ -27,10 +29,12 @@ import time
 
 import jax
 import numpy as np
+from flax import nnx
 from tqdm import tqdm
 
 from jaxdc.config import Config, ConfigError, config_to_json
 from jaxdc.data.pipeline import make_train_iterator, steps_per_epoch
+from jaxdc.model import diagnostics
 from jaxdc.train import distributed
 from jaxdc.train.checkpoint import CHECKPOINTS, Checkpointer
 from jaxdc.train.state import build_model, create_train_state
@@ -78,6 +82,14 @@ class _TensorBoard:
     def close(self) -> None:
         if self.writer is not None:
             self.writer.close()
+
+
+def _diagnostics_record(state, batch: dict, images: int) -> dict:
+    """`diagnostics.log_record` of the state's model on the first `images` images of `batch` ({} when 0)."""
+    if images < 1 or jax.process_count() > 1:  # multi-process: not run (slicing global arrays is unchecked there)
+        return {}
+    model = nnx.merge(state.graphdef, state.params, state.rest)
+    return diagnostics.log_record(diagnostics.diagnose(model, *(batch[key][:images] for key in ("rgb", "sparse", "K"))))
 
 
 def _truncate_metrics(path: str, step: int) -> None:
@@ -154,7 +166,8 @@ def train(config: Config, resume: bool = False) -> dict:
                 if step % config.train.log_every == 0 or step == num_steps:
                     host = jax.device_get(window)
                     seconds = time.perf_counter() - window_start
-                    final = {"step": step, **summarise(host, seconds, batch_size)}
+                    final = {"step": step, **summarise(host, seconds, batch_size),
+                             **_diagnostics_record(state, batch, config.train.diagnostics_images)}
                     log.write(json.dumps(final) + "\n")
                     log.flush()
                     board.write(step, final)

@@ -5,8 +5,11 @@ import numpy as np
 from flax import nnx
 
 from jaxdc.config import Config
-from jaxdc.eval.evaluate import D0_SUFFIX, SCAFFOLD_LABEL, Network, build_tables, classical_rows, evaluate_batches
+from jaxdc.eval.evaluate import D0_SUFFIX, SCAFFOLD_LABEL, Network, build_tables, classical_rows, \
+    diagnose_batches, evaluate_batches
 from jaxdc.eval.metrics import get_protocol
+from jaxdc.eval.tables import propagation_table
+from jaxdc.model import diagnostics
 
 
 class MeanDepthNet(nnx.Module):
@@ -79,3 +82,28 @@ def test_tables_of_a_record():
     assert [keys[0] for keys, _ in tables[2].rows] == ["Nearest fill", "a", "b"]  # no D0 rows in ablations
     assert tables[2].rows[1][0][1:] == ("✓", "", "✓")
     assert len(tables[4].rows) == 8 and "3 test images" in tables[0].caption
+
+
+def test_diagnostics_are_averaged_over_the_scored_images_only(monkeypatch):
+    # diagnose stands in with per-image values that encode the image index: row i of step t is 10 t + index.
+    def fake_diagnose(model, rgb, sparse, K):
+        index = np.asarray(sparse)[:, 0, 0, 0]  # the fake batches below store the image index there
+        return {name: np.stack([index + 10.0 * t for t in range(2)], axis=1) for name in diagnostics.DIAGNOSTIC_NAMES}
+
+    monkeypatch.setattr(diagnostics, "diagnose", fake_diagnose)
+    batches = list(_batches(5))
+    for batch in batches:
+        batch["sparse"][:, 0, 0, 0] = np.where(batch["index"] >= 0, batch["index"], 99.0)  # 99 marks padding
+    summary = diagnose_batches(batches, [Network("Ours", Config(), MeanDepthNet(0.0))])
+    assert summary["Ours"]["num_images"] == 5
+    np.testing.assert_allclose(summary["Ours"]["entropy"], [2.0, 12.0])  # mean of 0..4, not of 0..4 and 99
+    assert not np.allclose(summary["Ours"]["change_m"], np.mean([0, 1, 2, 3, 4, 99]))  # negative control
+
+
+def test_diagnostics_table_rows_per_step_in_protocol_units():
+    entry = {"method": "Ours", "sparsity": 500, "num_images": 3, "change_m": [0.0125, 0.002],
+             "self_weight": [0.5, 0.25], "entropy": [1.0, 2.0]}
+    lines = propagation_table(entry, get_protocol("void"), "VOID (test split)").splitlines()
+    assert lines[0] == "### Propagation diagnostics of Ours on VOID (test split), 500 sparse points"
+    assert "[mm]" in lines[4]
+    assert lines[6:] == ["| 1 | 12.50 | 0.500 | 1.000 |", "| 2 | 2.00 | 0.250 | 2.000 |"]

@@ -12,6 +12,8 @@ from tiny_setup import tiny_config
 from flax import nnx
 
 from jaxdc.config import ConfigError, config_from_dict
+from jaxdc.data.pipeline import make_train_iterator
+from jaxdc.model import diagnostics
 from jaxdc.train import loop
 from jaxdc.train.checkpoint import load_model
 from jaxdc.train.step import step_inputs
@@ -96,3 +98,19 @@ def test_load_model_accepts_workdir_checkpoints_folder_and_step_folder(runs):
 def test_fresh_run_refuses_a_workdir_with_checkpoints(runs):
     with pytest.raises(ConfigError, match="--resume"):
         loop.train(tiny_config(runs["root"], runs["full_dir"]))
+
+
+def test_metrics_lines_hold_the_propagation_diagnostics_of_the_logged_batch(runs):
+    config = tiny_config(runs["root"], runs["full_dir"])
+    last = read_lines(runs["full_dir"])[-1]
+    # The last line's diagnostics: the final model on the first images of step 4's batch (batch index 3).
+    batch = step_inputs(next(make_train_iterator(config, start_step=3)))
+    images = config.train.diagnostics_images
+    model, _ = load_model(runs["full_dir"])
+    expected = diagnostics.log_record(diagnostics.diagnose(model, *(batch[k][:images] for k in ("rgb", "sparse", "K"))))
+    assert len(expected) == 3 * config.model.propagation_steps
+    for key, value in expected.items():
+        np.testing.assert_allclose(last[key], value, rtol=1e-5, err_msg=key)
+    other = step_inputs(next(make_train_iterator(config, start_step=0)))  # negative control: another batch
+    wrong = diagnostics.log_record(diagnostics.diagnose(model, *(other[k][:images] for k in ("rgb", "sparse", "K"))))
+    assert not np.isclose(last["prop1_change_m"], wrong["prop1_change_m"], rtol=1e-5)
