@@ -11,6 +11,7 @@ from jaxdc.train.config import TrainConfig
 def get_config() -> Config:
     return Config(
         name="nyu",
+        paper_recipe=True,  # the published settings: diagnostics that replace the method are refused
         # 228x304 is the protocol's centre crop of the half-resolution frames.
         data=DataConfig(dataset="nyu", root="data/nyudepthv2", height=228, width=304, num_sparse=500,
                         adjacent_offsets=(-1, 1)),

@@ -11,6 +11,7 @@ from jaxdc.train.config import TrainConfig
 def get_config() -> Config:
     return Config(
         name="void",
+        paper_recipe=True,  # the published settings: diagnostics that replace the method are refused
         # Adjacent frames t-10 and t+10 within a sequence, as in KBNet.
         data=DataConfig(dataset="void", root="data/void_release/void_500", height=480, width=640,
                         num_sparse=500, adjacent_offsets=(-10, 10)),

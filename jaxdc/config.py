@@ -31,6 +31,9 @@ class ConfigError(ValueError):
 class Config:
     name: str = "synthetic"  # experiment name; used for default output folders
     seed: int = 0  # master seed: host numpy Generators and device jax.random keys derive from it
+    # The paper's published recipe (configs/nyu.py, configs/void.py): a diagnostic that replaces the method
+    # (loss.supervision = "gt_ceiling") is refused unless this is explicitly set False.
+    paper_recipe: bool = False
     data: DataConfig = dataclasses.field(default_factory=DataConfig)  # dataset, sampling, augmentation, pipeline
     poses: PoseConfig = dataclasses.field(default_factory=PoseConfig)  # offline SIFT + PnP/RANSAC stage
     model: ModelConfig = dataclasses.field(default_factory=ModelConfig)  # encoder-decoder and propagation
@@ -129,6 +132,27 @@ def _parse_value(raw: str, annotation: Any, current: Any, key: str) -> Any:
         raise ConfigError(
             f"override {key!r}: expected {type(current).__name__}, got {type(value).__name__} ({raw!r})")
     return value
+
+
+def check_supervision(config: Config) -> str | None:
+    """Checks `loss.supervision`; returns the warning line to print for a diagnostic run, else None.
+
+    Raises ConfigError for an unknown mode, and for the supervised ceiling ("gt_ceiling", trained on dense
+    ground truth) in a paper-recipe config: it must never stand in for the method by accident. To run the
+    ceiling with a paper config anyway, say so: `--set paper_recipe=False`.
+    """
+    from jaxdc.losses import SUPERVISION_MODES
+
+    mode = config.loss.supervision
+    if mode not in SUPERVISION_MODES:
+        raise ConfigError(f"loss.supervision={mode!r}: expected one of {SUPERVISION_MODES}")
+    if mode == "self":
+        return None
+    if config.paper_recipe:
+        raise ConfigError(f"loss.supervision={mode!r} trains on ground truth (a diagnostic) and is refused for the "
+                          f"paper-recipe config {config.name!r}; to run it anyway add --set paper_recipe=False")
+    return (f"WARNING: loss.supervision={mode!r}: a DIAGNOSTIC run trained on dense ground truth (MSE on every "
+            "valid pixel, no photometric or smoothness term), not the self-supervised method")
 
 
 def config_to_dict(config: Config) -> dict:

@@ -12,6 +12,11 @@ Normalisations (every term is a mean, so its size does not depend on the image o
   averaged with weight pose_valid over the whole batch, so a pair with an invalid pose contributes
   exactly zero and a batch without any valid pose gives exactly zero.
 - smoothness: the mean over interior pixels (and images) of the two second differences (metres).
+
+Supervised ceiling (`supervision = "gt_ceiling"`, a DIAGNOSTIC, never the method): each depth's loss is
+the masked MSE against the dense ground truth on every pixel with gt > 0 (normalised like the sparse MSE),
+with no photometric and no smoothness term. It trains the same network on what self-supervision can at
+best approximate, so it bounds what the network and the training budget can reach on the data.
 """
 
 from __future__ import annotations
@@ -37,6 +42,12 @@ class LossConfig:
     step_weights: tuple[float, ...] = ()  # weight per propagation step output (auxiliary loss); () = all 1
     d0_weight: float = 1.0  # weight of Eq. 12 on the raw initial depth D0 (0 = propagation outputs only)
     sparse_holdout: float = 0.0  # fraction of sparse points hidden from the network each step, kept as targets
+    # "self": the paper's self-supervised Eq. 12. "gt_ceiling": DIAGNOSTIC only, MSE on every valid ground-truth
+    # pixel instead (module docstring); refused for a paper-recipe config (`jaxdc.config.check_config`).
+    supervision: str = "self"
+
+
+SUPERVISION_MODES = ("self", "gt_ceiling")
 
 
 def _safe_divide(numerator: jax.Array, denominator: jax.Array) -> jax.Array:
@@ -143,7 +154,14 @@ def total_loss(outputs: dict, batch: dict, config: LossConfig) -> tuple[jax.Arra
     weights as the total (sparse_mse m^2, photometric in intensity units, smoothness m), the
     photometric coverage (fraction of full-resolution pixels used, valid pairs, final depth) and the
     fraction of valid poses.
+
+    With supervision "gt_ceiling" (a diagnostic) L(D) is instead sparse_mse(D, batch["gt"]), the MSE over
+    every pixel with gt > 0, logged as `gt_ceiling_mse`; sparse_mse and smoothness are still logged (watched,
+    not trained on) and the photometric term is not computed (logged as 0).
     """
+    if config.supervision not in SUPERVISION_MODES:
+        raise ValueError(f"loss.supervision must be one of {SUPERVISION_MODES}, got {config.supervision!r}")
+    ceiling = config.supervision == "gt_ceiling"
     depths = outputs["depths"]
     weights = _step_weights(config, depths.shape[0])
     if config.d0_weight > 0:
@@ -154,17 +172,21 @@ def total_loss(outputs: dict, batch: dict, config: LossConfig) -> tuple[jax.Arra
     def terms(depth):
         mse = sparse_mse(depth, batch["sparse"])
         smooth = smoothness_loss(depth)
-        if config.geometry_consistency:
+        gt_mse = sparse_mse(depth, batch["gt"]) if ceiling else jnp.zeros((), depth.dtype)
+        if config.geometry_consistency and not ceiling:
             photo, coverage = _photometric_terms(depth, batch["rgb"], batch["rgb_adj"], batch["sparse"],
                                                  batch["K"], batch["pose"], batch["pose_valid"], config)
         else:
             photo, coverage = jnp.zeros((), depth.dtype), jnp.zeros((), depth.dtype)
-        return mse, photo, smooth, coverage
+        return mse, photo, smooth, coverage, gt_mse
 
     # vmap over the steps: one batched warp instead of T unrolled copies in the compiled step.
-    mse, photo, smooth, coverage = jax.vmap(terms)(depths)
+    mse, photo, smooth, coverage, gt_mse = jax.vmap(terms)(depths)
     gamma_1 = config.gamma_photometric if config.geometry_consistency else 0.0
-    per_step = config.sparse_weight * mse + gamma_1 * photo + config.gamma_smoothness * smooth
+    if ceiling:
+        per_step = gt_mse
+    else:
+        per_step = config.sparse_weight * mse + gamma_1 * photo + config.gamma_smoothness * smooth
     loss = jnp.sum(weights * per_step)
     metrics = {
         "loss": loss,
@@ -174,4 +196,6 @@ def total_loss(outputs: dict, batch: dict, config: LossConfig) -> tuple[jax.Arra
         "photometric_coverage": coverage[-1],
         "pose_valid_fraction": jnp.mean((batch["pose_valid"] > 0).astype(jnp.float32)),
     }
+    if ceiling:
+        metrics["gt_ceiling_mse"] = jnp.sum(weights * gt_mse)
     return loss, metrics

@@ -2,7 +2,7 @@ import dataclasses
 
 import pytest
 
-from jaxdc.config import (Config, ConfigError, apply_overrides, config_from_dict, config_to_dict,
+from jaxdc.config import (Config, ConfigError, apply_overrides, check_supervision, config_from_dict, config_to_dict,
                           load_config)
 
 
@@ -67,3 +67,33 @@ def test_dict_round_trip():
     with pytest.raises(ConfigError, match="unknown fields"):
         config_from_dict({**config_to_dict(config), "extra": 1})
     assert dataclasses.is_dataclass(config_from_dict({}))
+
+
+@pytest.mark.parametrize("name", ["nyu", "void"])
+def test_paper_configs_refuse_the_supervised_ceiling_unless_explicitly_allowed(name):
+    config = load_config(name)
+    assert config.loss.supervision == "self" and config.paper_recipe
+    assert check_supervision(config) is None
+    with pytest.raises(ConfigError, match="refused for the paper-recipe config"):
+        check_supervision(load_config(name, ["loss.supervision=gt_ceiling"]))
+    allowed = load_config(name, ["loss.supervision=gt_ceiling", "paper_recipe=False"])
+    assert "DIAGNOSTIC" in check_supervision(allowed)
+
+
+def test_synthetic_config_runs_the_ceiling_with_a_warning_and_rejects_unknown_modes():
+    config = load_config("synthetic")
+    assert config.loss.supervision == "self" and not config.paper_recipe
+    assert check_supervision(config) is None
+    assert check_supervision(load_config("synthetic", ["loss.supervision=gt_ceiling"])).startswith("WARNING")
+    with pytest.raises(ConfigError, match="expected one of"):
+        check_supervision(load_config("synthetic", ["loss.supervision=gt"]))
+
+
+def test_jaxdc_train_refuses_the_ceiling_with_a_paper_config_exit_2(tmp_path):
+    from jaxdc.cli import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["train", "--config", "nyu", "--set", "loss.supervision=gt_ceiling",
+              "--set", f"train.workdir={tmp_path / 'run'}"])
+    assert exit_info.value.code == 2
+    assert not (tmp_path / "run").exists()  # refused before anything was written

@@ -220,3 +220,29 @@ def test_total_loss_valid_pose_fraction_and_gradient_finite_without_valid_pose()
     grad = jax.jit(jax.grad(lambda d: total_loss({"d0": outputs["d0"], "depths": d}, batch, SMALL)[0]))(
         jnp.asarray(outputs["depths"]))
     assert np.all(np.isfinite(np.asarray(grad)))
+
+
+def test_gt_ceiling_is_the_mse_on_every_valid_ground_truth_pixel():
+    batch, outputs = _random_batch(), _outputs()
+    rng = np.random.default_rng(5)
+    gt = rng.uniform(1.0, 3.0, (2, H, W, 1)).astype(np.float32)
+    gt[:, :4] = 0.0  # no ground truth in the top rows: not scored
+    batch["gt"] = gt
+    config = dataclasses.replace(SMALL, supervision="gt_ceiling", step_weights=(1.0, 3.0), d0_weight=2.0)
+    loss, metrics = _total_jit(outputs, batch, config=config)
+
+    def by_hand(depth):  # per image the mean over gt > 0, then the mean over images
+        depth = np.asarray(depth, np.float64)
+        return np.mean([np.mean((depth[n] - gt[n])[gt[n] > 0] ** 2) for n in range(2)])
+
+    expected = (2 * by_hand(outputs["d0"]) + by_hand(outputs["depths"][0]) + 3 * by_hand(outputs["depths"][1])) / 6
+    np.testing.assert_allclose(loss, expected, rtol=1e-5)
+    np.testing.assert_allclose(metrics["gt_ceiling_mse"], expected, rtol=1e-5)
+    assert float(metrics["photometric"]) == 0.0
+    # No photometric or smoothness term: neither the adjacent frames nor the sparse points matter.
+    batch["rgb_adj"] = batch["rgb_adj"][..., ::-1].copy()
+    batch["sparse"] = np.zeros_like(batch["sparse"])
+    np.testing.assert_allclose(_total_jit(outputs, batch, config=config)[0], loss, rtol=0)
+    # Negative control: the self-supervised loss of the same outputs is another number.
+    self_loss, self_metrics = _total_jit(outputs, batch, config=dataclasses.replace(config, supervision="self"))
+    assert abs(float(self_loss) - expected) > 1e-3 * expected and "gt_ceiling_mse" not in self_metrics

@@ -36,6 +36,9 @@ from jaxdc.eval.tables import Table, ablation_table, comparison_table, propagati
 from jaxdc.model import diagnostics, scaffold_depth
 
 D0_SUFFIX = " D0 (no propagation)"
+# Rows of a network trained with the supervised ceiling (loss.supervision = "gt_ceiling"): a diagnostic.
+CEILING_SUFFIX = " [diagnostic: GT-supervised ceiling]"
+CEILING_TYPE = "GT (diagnostic)"
 
 
 @dataclasses.dataclass
@@ -51,6 +54,11 @@ class Network:
     def forward(self) -> Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
         """`make_forward(model)` of this network, split once and reused by every evaluation."""
         return make_forward(self.model)
+
+    @property
+    def is_ceiling(self) -> bool:
+        """Trained on ground truth (the supervised-ceiling diagnostic), not self-supervised."""
+        return self.config.loss.supervision == "gt_ceiling"
 
     def flags(self) -> dict[str, bool]:
         """The ablation switches of paper Table 3 for this network."""
@@ -183,7 +191,7 @@ def evaluate_networks(networks: list[Network], data: str, protocol: str | None =
             entries.append({
                 "method": label, "sparsity": points, "num_images": acc.count, "skipped_images": acc.skipped,
                 "kind": "classical" if net is None else ("d0" if label.endswith(D0_SUFFIX) else "network"),
-                "type": "classical" if net is None else "U",
+                "type": "classical" if net is None else (CEILING_TYPE if net.is_ceiling else "U"),
                 "checkpoint": None if net is None else net.checkpoint,
                 "flags": None if net is None else net.flags(),
                 "metrics": acc.mean(),
@@ -258,13 +266,18 @@ def _labels(paths: list[str], configs: list[Config]) -> list[str]:
     return [os.path.basename(os.path.normpath(p)) for p in paths]
 
 
+def network_label(label: str, config: Config) -> str:
+    """A network's row label: `label`, marked as a diagnostic when it was trained with the supervised ceiling."""
+    return label + CEILING_SUFFIX if config.loss.supervision == "gt_ceiling" else label
+
+
 def load_networks(checkpoints: list[str]) -> list[Network]:
     """Loads each checkpoint with `jaxdc.train.load_model`."""
     from jaxdc.train.checkpoint import load_model
 
     loaded = [load_model(path) for path in checkpoints]
     labels = _labels(list(checkpoints), [config for _, config in loaded])
-    return [Network(label, config, model, os.fspath(path))
+    return [Network(network_label(label, config), config, model, os.fspath(path))
             for label, (model, config), path in zip(labels, loaded, checkpoints)]
 
 

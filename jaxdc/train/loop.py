@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import time
 
 import jax
@@ -32,7 +33,7 @@ import numpy as np
 from flax import nnx
 from tqdm import tqdm
 
-from jaxdc.config import Config, ConfigError, config_to_json
+from jaxdc.config import Config, ConfigError, check_supervision, config_to_json
 from jaxdc.data.pipeline import make_train_iterator, steps_per_epoch
 from jaxdc.model import diagnostics
 from jaxdc.train import distributed
@@ -109,13 +110,17 @@ def train(config: Config, resume: bool = False) -> dict:
     (the last metrics record), steps_per_sec (steady state: excluding the first window, which compiles;
     null if there was only one window).
     A fresh run refuses a workdir that already holds checkpoints (ConfigError): pass resume=True to
-    continue it, or choose another train.workdir.
+    continue it, or choose another train.workdir. A diagnostic loss (`check_supervision`) prints a warning
+    line first, or is refused for a paper-recipe config.
     """
     for name in ("batch_size", "log_every", "checkpoint_every", "max_checkpoints"):
         if getattr(config.train, name) < 1:
             raise ConfigError(f"train.{name} must be >= 1, got {getattr(config.train, name)}")
+    warning = check_supervision(config)
     distributed.initialize_from_env()  # multi-host runs (JAXDC_COORDINATOR, ...); before any JAX computation
     logging = distributed.is_logging_process()
+    if warning and logging:
+        print(warning, file=sys.stderr)
     workdir = os.path.abspath(config.train.workdir)
     os.makedirs(workdir, exist_ok=True)
     checkpointer = Checkpointer(os.path.join(workdir, CHECKPOINTS), config.train.max_checkpoints)

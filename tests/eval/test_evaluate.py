@@ -5,8 +5,8 @@ import numpy as np
 from flax import nnx
 
 from jaxdc.config import Config
-from jaxdc.eval.evaluate import D0_SUFFIX, SCAFFOLD_LABEL, Network, build_tables, classical_rows, \
-    diagnose_batches, evaluate_batches
+from jaxdc.eval.evaluate import CEILING_SUFFIX, D0_SUFFIX, SCAFFOLD_LABEL, Network, build_tables, classical_rows, \
+    diagnose_batches, evaluate_batches, network_label
 from jaxdc.eval.metrics import get_protocol
 from jaxdc.eval.tables import propagation_table
 from jaxdc.model import diagnostics
@@ -107,3 +107,11 @@ def test_diagnostics_table_rows_per_step_in_protocol_units():
     assert lines[0] == "### Propagation diagnostics of Ours on VOID (test split), 500 sparse points"
     assert "[mm]" in lines[4]
     assert lines[6:] == ["| 1 | 12.50 | 0.500 | 1.000 |", "| 2 | 2.00 | 0.250 | 2.000 |"]
+
+
+def test_ceiling_networks_are_labelled_as_a_diagnostic():
+    config = Config()
+    ceiling = dataclasses.replace(config, loss=dataclasses.replace(config.loss, supervision="gt_ceiling"))
+    assert network_label("Ours", config) == "Ours"
+    assert network_label("Ours", ceiling) == "Ours" + CEILING_SUFFIX and "diagnostic" in CEILING_SUFFIX
+    assert Network("x", ceiling, MeanDepthNet(0.0)).is_ceiling and not Network("x", config, MeanDepthNet(0.0)).is_ceiling
