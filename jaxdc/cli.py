@@ -120,6 +120,9 @@ def _eval_parser(sub) -> None:
     p.add_argument("--protocol", choices=("nyu", "void", "synthetic"), default=None,
                    help="valid-pixel range and units (default: the checkpoint's config)")
     p.add_argument("--sparsity", type=_int_list, default=None, help="comma-separated test sparsities, e.g. 200,500,800")
+    p.add_argument("--split", choices=("train", "val", "test"), default=None,
+                   help="split to evaluate (default: the checkpoint's eval.split, test); val = the last "
+                        "data.val_scenes sequences of train, as the checkpoint was trained")
     p.add_argument("--out", default="eval", help="output folder for results.json and tables.md")
     p.set_defaults(run=_run_eval)
 
@@ -127,7 +130,7 @@ def _eval_parser(sub) -> None:
 def _run_eval(args) -> int:
     from jaxdc.eval.evaluate import run_eval_command
     return run_eval_command(checkpoints=args.checkpoint, data=args.data, protocol=args.protocol,
-                            sparsity=args.sparsity, out=args.out)
+                            sparsity=args.sparsity, split=args.split, out=args.out)
 
 
 def _ablate_parser(sub) -> None:

@@ -18,7 +18,8 @@ def test_every_subcommand_has_help(command, capsys):
 
 def test_unknown_command_and_bad_arguments_exit_2(capsys):
     for argv in (["frobnicate"], ["synth"], ["synth", "--out", "x", "--frames", "zero"],
-                 ["eval", "--checkpoint", "c", "--data", "d", "--sparsity", "5,x"]):
+                 ["eval", "--checkpoint", "c", "--data", "d", "--sparsity", "5,x"],
+                 ["eval", "--checkpoint", "c", "--data", "d", "--split", "validation"]):
         with pytest.raises(SystemExit) as exit_info:
             main(argv)
         assert exit_info.value.code == 2, argv
@@ -36,3 +37,9 @@ def test_parser_lists_every_command():
     help_text = build_parser().format_help()
     for command in COMMANDS:
         assert command in help_text
+
+
+def test_eval_takes_the_validation_split():
+    args = build_parser().parse_args(["eval", "--checkpoint", "c", "--data", "d", "--split", "val"])
+    assert args.split == "val"
+    assert build_parser().parse_args(["eval", "--checkpoint", "c", "--data", "d"]).split is None  # the config's

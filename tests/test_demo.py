@@ -59,6 +59,10 @@ def test_eval_command_reproduces_the_demo_numbers(demo, tmp_path):
     assert diagnosed["method"] == "Ours" and diagnosed["num_images"] == 6
     assert all(len(diagnosed[name]) == steps for name in ("change_m", "self_weight", "entropy"))
     assert tables.count("### Propagation diagnostics of Ours") == 1
+    with pytest.raises(SystemExit) as exit_info:  # the demo holds no rooms out for validation: a clear error
+        main(["eval", "--checkpoint", str(out / "run"), "--data", str(out / "synthetic"), "--split", "val",
+              "--out", str(tmp_path / "val")])
+    assert exit_info.value.code == 1
 
 
 def test_complete_writes_depth_png_colour_map_and_point_cloud(demo, tmp_path, capsys):

@@ -16,6 +16,9 @@ class DataConfig:
     sparse_variant: str = ""  # VOID-layout sparse lists <split>_sparse_depth_<variant>.txt ("" = the plain list)
     pose_table: str = ""  # pose table joined to training samples ("" = <root>/poses_train.npz)
     train_split: str = "train"  # split the training iterator reads
+    # Validation split "val": the last this many sequences (VOID, synthetic) or scene folders (NYU) of the train
+    # list, held out of "train" (0 = none). Pose tables stay per list (poses_train.npz covers both).
+    val_scenes: int = 0
     augment: bool = True  # random crop / flip / scale and colour jitter on training samples
     # Random resize factor range (raised to cover the crop). Default no zoom: a zoom by s leaves ~1/s^2 of the
     # sparse points in the crop, and a network trained on sparser inputs than it is tested with over-corrects.

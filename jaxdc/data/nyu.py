@@ -4,7 +4,11 @@ Layout: `<root>/<split>/<scene>/<NNNNN>.h5`, each file with `rgb` uint8 (3,480,6
 float32 (480,640) metres (0 = hole). The release has `train/<scene>/` and `val/official/` (the 654
 test images); split "test" reads `val/` when there is no `test/` folder.
 
-Protocol (DESIGN.md): bilinear resize 480x640 -> 240x320 (cv2.INTER_LINEAR, which at an exact factor
+Validation split (`val_scenes` = V > 0): the last V scene folders of `train/` (sorted by name) form split
+"val"; split "train" then leaves them out (`jaxdc.data.void.validation_sequences`). The release's own
+`val/` folder is the test split, never the validation split.
+
+Protocol: bilinear resize 480x640 -> 240x320 (cv2.INTER_LINEAR, which at an exact factor
 of 1/2 averages each 2x2 block), then the centre crop 228 (rows) x 304 (cols). Depth is resized the
 same way but normalised by the resized validity, so holes neither pull valid depth towards 0 nor
 create half-depth pixels: a pixel is valid where any of its 2x2 block is, and holds the mean of the
@@ -30,7 +34,7 @@ import numpy as np
 
 from jaxdc.data import io
 from jaxdc.data.sparse import sample_uniform
-from jaxdc.data.void import SequenceFrames, adjacent_table
+from jaxdc.data.void import SequenceFrames, adjacent_table, split_source, validation_sequences
 from jaxdc.errors import InputDataError
 
 RAW_SHAPE = (480, 640)  # (rows, cols) of the stored frames
@@ -68,20 +72,24 @@ class NyuDataset(SequenceFrames):
     """
 
     def __init__(self, root: str | os.PathLike, split: str, num_sparse: int = 500, seed: int = 0,
-                 adjacent_offsets: Sequence[int] = (-1, 1)):
+                 adjacent_offsets: Sequence[int] = (-1, 1), val_scenes: int = 0):
         self.root = os.path.abspath(os.fspath(root))
         self.split = split
         self.num_sparse = int(num_sparse)
         self.seed = int(seed)
         self.adjacent_offsets = tuple(int(o) for o in adjacent_offsets)
-        folder = os.path.join(self.root, split)
+        folder = os.path.join(self.root, split_source(split, val_scenes, self.root))
         if split == "test" and not os.path.isdir(folder):
             folder = os.path.join(self.root, "val")  # the release stores its test set as val/official
         if not os.path.isdir(folder):
             raise InputDataError(folder, "NYU split folder not found (expected <root>/<split>/<scene>/*.h5)")
         self._paths: list[str] = []
         scene_of: list[str] = []  # frame -> its scene folder (adjacency stays within a scene)
-        for scene in sorted(d for d in os.listdir(folder) if os.path.isdir(os.path.join(folder, d))):
+        scenes = sorted(d for d in os.listdir(folder) if os.path.isdir(os.path.join(folder, d)))
+        if os.path.basename(folder) == "train" and (split == "val" or val_scenes > 0):
+            held = validation_sequences(scenes, val_scenes, folder)
+            scenes = [scene for scene in scenes if (scene in held) == (split == "val")]
+        for scene in scenes:
             files = sorted(glob.glob(os.path.join(folder, scene, "*.h5")), key=_frame_number)
             self._paths += files
             scene_of += [scene] * len(files)

@@ -22,6 +22,7 @@ or a variant name) or, for NYU, `sparsity` uniform draws seeded per image by (ev
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 from collections.abc import Iterator
@@ -146,8 +147,9 @@ def iterate(dataset: grain.MapDataset, data: DataConfig, start_step: int = 0) ->
 def load_pose_table(data: DataConfig, reader):
     """The pose table of the training split (data.pose_table, else <root>/poses_<train_split>.npz).
 
-    Refused (InputDataError) if it was made for another frame list, or lacks a pair the reader needs:
-    better now than a KeyError hours into training.
+    The table is made for the split's whole list (`jaxdc poses` ignores data.val_scenes), so it serves the
+    training frames whichever sequences are held out for validation. Refused (InputDataError) if it was made
+    for another frame list, or lacks a pair the reader needs: better now than a KeyError hours into training.
     """
     path = data.pose_table or os.path.join(data.root, f"poses_{data.train_split}.npz")
     if not os.path.isfile(path):
@@ -155,8 +157,10 @@ def load_pose_table(data: DataConfig, reader):
     from jaxdc.poses.table import DatasetId, PoseTable  # here: the data layer needs poses only for training
 
     keys = [reader.frame_key(i) for i in range(len(reader))]
+    whole = reader if data.val_scenes == 0 else open_reader(dataclasses.replace(data, val_scenes=0), data.train_split)
+    whole_keys = [whole.frame_key(i) for i in range(len(whole))]
     variant = data.sparse_variant if data.dataset in ("synthetic", "void") else ""
-    table = PoseTable.load(path, expect_dataset=DatasetId.of(reader.root, data.train_split, keys, variant))
+    table = PoseTable.load(path, expect_dataset=DatasetId.of(reader.root, data.train_split, whole_keys, variant))
     for i in range(len(reader)):
         for j in reader.adjacent_index(i):
             table.lookup(keys[i], keys[j])  # raises MissingPoseError (an InputDataError) naming the pair

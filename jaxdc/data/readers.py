@@ -21,6 +21,8 @@ def open_reader(data: DataConfig, split: str, root: str | os.PathLike | None = N
                 num_sparse: int | None = None, seed: int = 0) -> VoidDataset | NyuDataset:
     """The reader of `data.dataset` for one split; arguments left as None take the config's values.
 
+    split: "train", "val" (the last `data.val_scenes` sequences / scenes of train, which "train" then leaves
+    out) or "test".
     sparse_variant: VOID-layout sparse lists to read ("" = the plain ones; ignored for NYU);
     num_sparse, seed: NYU's uniform draws per image (ignored for VOID, whose sparse maps are files).
     Raises ValueError for an unknown `data.dataset`.
@@ -29,7 +31,8 @@ def open_reader(data: DataConfig, split: str, root: str | os.PathLike | None = N
     offsets = data.adjacent_offsets if adjacent_offsets is None else tuple(adjacent_offsets)
     if data.dataset in ("synthetic", "void"):
         variant = data.sparse_variant if sparse_variant is None else sparse_variant
-        return VoidDataset(root, split, offsets, sparse_variant=variant or None)
+        return VoidDataset(root, split, offsets, sparse_variant=variant or None, val_scenes=data.val_scenes)
     if data.dataset == "nyu":
-        return NyuDataset(root, split, num_sparse=num_sparse or data.num_sparse, seed=seed, adjacent_offsets=offsets)
+        return NyuDataset(root, split, num_sparse=num_sparse or data.num_sparse, seed=seed, adjacent_offsets=offsets,
+                          val_scenes=data.val_scenes)
     raise ValueError(f"data.dataset must be one of {DATASET_KINDS}, got {data.dataset!r}")

@@ -19,6 +19,10 @@ Sparse variants (synthetic data, see `jaxdc.data.synth`): `sparse_variant="unifo
 lists `<split>_sparse_depth_uniform_200.txt` and `<split>_validity_map_uniform_200.txt`; None reads the
 plain `<split>_sparse_depth.txt` / `<split>_validity_map.txt`.
 
+Validation split (`val_scenes` = V > 0): the last V sequences of the train list (in order of first appearance)
+form split "val", read from the train list files; split "train" then leaves them out. Whole sequences are
+held out, so no validation frame is an adjacent frame of a training one. Split "test" is unaffected.
+
 Adjacency: frames of one sequence (same `<seq>` folder) in list order; frame j = i + offset, clipped
 to the sequence. Where clipping would give the frame itself (the first frame with a negative offset,
 the last with a positive one) the opposite offset is used instead, so an adjacent frame always differs
@@ -66,6 +70,25 @@ def adjacent_table(sequence_of: Sequence[str], offsets: Sequence[int], source: s
     return table
 
 
+def validation_sequences(sequences: Sequence[str], val_scenes: int, source: str) -> set[str]:
+    """The held-out sequences of a train list: the last `val_scenes` distinct names of `sequences` (in order of
+    first appearance). Raises InputDataError naming `source` unless 0 < val_scenes < number of sequences."""
+    names = list(dict.fromkeys(sequences))
+    if not 0 < val_scenes < len(names):
+        raise InputDataError(source, f"cannot hold out data.val_scenes={val_scenes} of its {len(names)} sequences "
+                                     "for validation (needs 1 .. sequences - 1; train keeps the rest)")
+    return set(names[-val_scenes:])
+
+
+def split_source(split: str, val_scenes: int, source: str) -> str:
+    """The split whose files hold `split`: "val" is held out of "train" (InputDataError when val_scenes is 0)."""
+    if split != "val":
+        return split
+    if val_scenes < 1:
+        raise InputDataError(source, "no validation split: set data.val_scenes (sequences held out of train)")
+    return "train"
+
+
 class SequenceFrames:
     """The reader interface VoidDataset and NyuDataset share: frames named by key, in sequences, with adjacency.
 
@@ -97,13 +120,14 @@ class VoidDataset(SequenceFrames):
     """
 
     def __init__(self, root: str | os.PathLike, split: str, adjacent_offsets: Sequence[int] = (-10, 10),
-                 sparse_variant: str | None = None):
+                 sparse_variant: str | None = None, val_scenes: int = 0):
         self.root = os.path.abspath(os.fspath(root))
         self.split = split
         self.adjacent_offsets = tuple(int(o) for o in adjacent_offsets)
         self.sparse_variant = sparse_variant
         if not os.path.isdir(self.root):
             raise InputDataError(self.root, "dataset root not found")
+        self._list_split = split_source(split, val_scenes, self.root)
         suffix = f"_{sparse_variant}" if sparse_variant else ""
         self._list_files: dict[str, str] = {}  # role -> list file actually read
         self._images = self._read_list("image", "image", required=True)
@@ -114,6 +138,9 @@ class VoidDataset(SequenceFrames):
         self._poses = self._read_list("absolute_pose", "absolute_pose", required=False)
         self._check_parallel()
         image_list = self._list_files["image"]
+        if self._list_split == "train" and (split == "val" or val_scenes > 0):
+            self._hold_out(validation_sequences([os.path.basename(_sequence_dir(p)) for p in self._images],
+                                                val_scenes, image_list), keep=split == "val")
         sequence_dirs = [_sequence_dir(p) for p in self._images]
         sequences = [os.path.basename(d) for d in sequence_dirs]
         self._keys = [f"{seq}/{_stem(p)}" for seq, p in zip(sequences, self._images)]
@@ -131,7 +158,7 @@ class VoidDataset(SequenceFrames):
 
     def _read_list(self, role: str, kind: str, required: bool) -> list[str] | None:
         """Entries of `<root>/<split>_<kind>.txt` as paths, or None if the optional list is absent."""
-        path = os.path.join(self.root, f"{self.split}_{kind}.txt")
+        path = os.path.join(self.root, f"{self._list_split}_{kind}.txt")
         if not os.path.isfile(path):
             if required:
                 raise InputDataError(path, "list file not found (expected the VOID layout: "
@@ -168,6 +195,14 @@ class VoidDataset(SequenceFrames):
                 if _stem(image) != _stem(other):
                     raise InputDataError(list_path, f"line {k + 1} ({other}) does not match the image list "
                                                     f"({image}): the lists must be parallel")
+
+    def _hold_out(self, held: set[str], keep: bool) -> None:
+        """Keeps the list entries of the `held` sequences (keep=True, split "val") or of the others (train)."""
+        chosen = [k for k, p in enumerate(self._images) if (os.path.basename(_sequence_dir(p)) in held) == keep]
+        for name in ("_images", "_sparse", "_intrinsics", "_validity", "_gt", "_poses"):
+            paths = getattr(self, name)
+            if paths is not None:
+                setattr(self, name, [paths[k] for k in chosen])
 
     # -- public API (and SequenceFrames': len, frame_key, adjacent_index) ---------------------------------
 

@@ -282,9 +282,9 @@ def load_networks(checkpoints: list[str]) -> list[Network]:
 
 
 def run_eval_command(checkpoints: list[str], data: str, protocol: str | None = None,
-                     sparsity: tuple[int, ...] | None = None, out: str = "eval") -> int:
+                     sparsity: tuple[int, ...] | None = None, split: str | None = None, out: str = "eval") -> int:
     """The `jaxdc eval` command: evaluate, write results.json + tables.md, print the tables."""
-    record = evaluate_networks(load_networks(checkpoints), data, protocol, sparsity)
+    record = evaluate_networks(load_networks(checkpoints), data, protocol, sparsity, split)
     json_path, md_path = write_results(record, out)
     with open(md_path) as f:
         print(f.read())

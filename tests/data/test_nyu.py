@@ -126,3 +126,18 @@ def test_missing_or_empty_split_is_refused(tmp_path):
     os.makedirs(tmp_path / "train" / "scene")
     with pytest.raises(InputDataError, match="no .h5 files"):
         NyuDataset(tmp_path, "train")
+
+
+def test_validation_split_holds_out_the_last_train_scenes_not_the_release_val_folder(tmp_path, write_nyu):
+    write_nyu(tmp_path)  # train: two scenes
+    write_nyu(tmp_path, split="val", scenes=(("official", ("00001",)),))
+    scenes = lambda d: sorted({d.frame_key(i).split("/")[0] for i in range(len(d))})  # noqa: E731
+    whole = NyuDataset(tmp_path, "train", adjacent_offsets=())
+    train = NyuDataset(tmp_path, "train", adjacent_offsets=(), val_scenes=1)
+    val = NyuDataset(tmp_path, "val", adjacent_offsets=(), val_scenes=1)
+    assert len(scenes(whole)) == 2
+    assert scenes(train) == scenes(whole)[:1] and scenes(val) == scenes(whole)[1:]
+    assert len(train) + len(val) == len(whole)
+    assert scenes(NyuDataset(tmp_path, "test", adjacent_offsets=(), val_scenes=1)) == ["official"]
+    with pytest.raises(InputDataError, match="no validation split"):
+        NyuDataset(tmp_path, "val", adjacent_offsets=())

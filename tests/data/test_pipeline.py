@@ -236,3 +236,23 @@ def test_augmented_synthetic_batches_are_photometrically_consistent(tmp_path, wa
     identity = warp_error(batch, np.broadcast_to(np.eye(4, dtype=np.float32), batch["pose"].shape), warp_numpy)
     unmirrored = warp_error(batch, F @ batch["pose"] @ F, warp_numpy)
     assert correct < 0.7 * identity and correct < 0.7 * unmirrored, (correct, identity, unmirrored)
+
+
+def test_training_leaves_out_the_validation_sequence_and_joins_the_whole_lists_pose_table(void_root):
+    from jaxdc.poses.table import DatasetId, PoseTable
+
+    whole = VoidDataset(void_root, "train", (-1, 1))  # seqA (5 frames), seqB (4)
+    fake = FakePoses(whole, invalid=None)
+    pairs = sorted({(whole.frame_key(i), whole.frame_key(j)) for i in range(len(whole))
+                    for j in whole.adjacent_index(i)})
+    dataset = DatasetId.of(void_root, "train", [whole.frame_key(i) for i in range(len(whole))])
+    table = f"{void_root}/poses_train_whole.npz"
+    PoseTable.from_rows(dataset, {}, [], [(a, b, *fake.lookup(a, b), {"status": "ok"}) for a, b in pairs]).save(table)
+    config = make_config(void_root, augment=False, pose_table=table, val_scenes=1)
+    train = pipeline.open_reader(config.data, "train")
+    assert {train.frame_key(i).split("/")[0] for i in range(len(train))} == {"seqA"}
+    assert pipeline.steps_per_epoch(config) == 5 // 2
+    iterator = pipeline.make_train_iterator(config)  # the whole list's table is accepted
+    seen = {int(i) for _ in range(4) for i in next(iterator)["index"]}
+    assert seen <= set(range(len(train)))  # indices into the train reader: seqA only
+    assert pipeline.steps_per_epoch(make_config(void_root)) == 9 // 2  # negative control: without hold-out

@@ -169,3 +169,27 @@ def test_reads_the_synthetic_dataset(tmp_path):
     assert mask.sum() == 12 * 16
     np.testing.assert_array_equal(sample["sparse"][mask], sample["gt"][mask])
     assert (test.load(0)["sparse"] > 0).sum() == 150
+
+
+def test_validation_split_holds_out_the_last_sequences_of_train(tmp_path, write_void_release):
+    root, frames = write_void_release(tmp_path, sequences=(("seqA", 3), ("seqB", 3), ("seqC", 2)))
+    whole = VoidDataset(root, "train", adjacent_offsets=(-1, 1))
+    train = VoidDataset(root, "train", adjacent_offsets=(-1, 1), val_scenes=1)
+    val = VoidDataset(root, "val", adjacent_offsets=(-1, 1), val_scenes=1)
+    keys = lambda d: [d.frame_key(i) for i in range(len(d))]  # noqa: E731
+    assert keys(whole) == [f["key"] for f in frames]
+    assert keys(val) == [f["key"] for f in frames if f["key"].startswith("seqC/")]
+    assert keys(train) == [f["key"] for f in frames if not f["key"].startswith("seqC/")]
+    assert val.adjacent_index(0) == (1, 1)  # adjacency within the held-out list
+    np.testing.assert_array_equal(val.load(1)["gt"][..., 0] * 256, frames[-1]["gt16"])  # its own files
+    two = VoidDataset(root, "val", adjacent_offsets=(-1, 1), val_scenes=2)
+    assert {k.split("/")[0] for k in keys(two)} == {"seqB", "seqC"}  # negative control: the count matters
+
+
+@pytest.mark.parametrize("val_scenes, split, problem", [(0, "val", "no validation split"),
+                                                        (3, "train", "cannot hold out data.val_scenes=3 of its 3")])
+def test_validation_split_without_held_out_or_remaining_sequences_is_refused(tmp_path, write_void_release,
+                                                                            val_scenes, split, problem):
+    root, _ = write_void_release(tmp_path, sequences=(("seqA", 3), ("seqB", 3), ("seqC", 2)))
+    with pytest.raises(InputDataError, match=problem):
+        VoidDataset(root, split, adjacent_offsets=(-1, 1), val_scenes=val_scenes)
