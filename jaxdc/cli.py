@@ -57,12 +57,15 @@ _non_negative_int = _int_at_least(0)
 # --- subcommands -------------------------------------------------------------------------------------
 
 def _synth_parser(sub) -> None:
-    p = sub.add_parser("synth", help="render the procedural synthetic RGB-D dataset (VOID layout)")
+    p = sub.add_parser("synth", help="render the procedural synthetic RGB-D dataset (VOID or NYU HDF5 layout)")
     p.add_argument("--out", required=True, help="output folder (the dataset root)")
+    p.add_argument("--format", choices=("void", "nyu"), default="void",
+                   help="void: PNGs and list files (default); nyu: <out>/{train,val}/<scene>/<NNNNN>.h5 at 480x640, "
+                        "read by the NYU reader (val/ = its test split)")
     p.add_argument("--scenes", type=_positive_int, default=2, help="number of scenes / sequences")
     p.add_argument("--frames", type=_positive_int, default=30, help="frames per scene")
-    p.add_argument("--height", type=_positive_int, default=240, help="image height in pixels")
-    p.add_argument("--width", type=_positive_int, default=320, help="image width in pixels")
+    p.add_argument("--height", type=_positive_int, default=None, help="image height in pixels (void: default 240)")
+    p.add_argument("--width", type=_positive_int, default=None, help="image width in pixels (void: default 320)")
     p.add_argument("--seed", type=int, default=0, help="random seed (same seed -> byte-identical output)")
     p.add_argument("--test-scenes", type=_non_negative_int, default=None,
                    help="scenes held out for the test split (default: about a quarter, at least 1 "
@@ -71,9 +74,20 @@ def _synth_parser(sub) -> None:
 
 
 def _run_synth(args) -> int:
+    if args.format == "nyu":
+        from jaxdc.config import ConfigError
+        from jaxdc.data.nyu import RAW_SHAPE
+        from jaxdc.data.nyu_writer import write_nyu_dataset
+        if (args.height, args.width) not in ((None, None), RAW_SHAPE):
+            raise ConfigError(f"--format nyu writes {RAW_SHAPE[0]}x{RAW_SHAPE[1]} frames (the release's size); "
+                              f"got --height {args.height} --width {args.width}")
+        root = write_nyu_dataset(args.out, scenes=args.scenes, frames=args.frames, seed=args.seed,
+                                 test_scenes=args.test_scenes)
+        print(f"synthetic dataset (NYU HDF5 layout) written to {root}")
+        return 0
     from jaxdc.data.synth import render_dataset
-    root = render_dataset(args.out, scenes=args.scenes, frames=args.frames, height=args.height,
-                          width=args.width, seed=args.seed, test_scenes=args.test_scenes)
+    root = render_dataset(args.out, scenes=args.scenes, frames=args.frames, height=args.height or 240,
+                          width=args.width or 320, seed=args.seed, test_scenes=args.test_scenes)
     print(f"synthetic dataset written to {root}")
     return 0
 

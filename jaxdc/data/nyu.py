@@ -48,6 +48,17 @@ NYU_FX, NYU_FY, NYU_CX, NYU_CY = 259.43, 259.73, 154.79, 120.87
 NYU_K = np.array([[NYU_FX, 0.0, NYU_CX], [0.0, NYU_FY, NYU_CY], [0.0, 0.0, 1.0]], np.float32)
 
 
+def raw_intrinsics() -> np.ndarray:
+    """(3,3) float64: the K of a stored 480x640 frame that the protocol (resize by 1/2, centre crop) maps to
+    exactly NYU_K in our pixel-centre convention: f = 2 f_crop, c = 2 (c_crop + offset + 0.5) - 0.5. What
+    frames written for this reader must be rendered with (`jaxdc.data.nyu_writer`)."""
+    top = (RESIZED_SHAPE[0] - CROP_SHAPE[0]) // 2
+    left = (RESIZED_SHAPE[1] - CROP_SHAPE[1]) // 2
+    return np.array([[2 * NYU_FX, 0.0, 2 * (NYU_CX + left + 0.5) - 0.5],
+                     [0.0, 2 * NYU_FY, 2 * (NYU_CY + top + 0.5) - 0.5],
+                     [0.0, 0.0, 1.0]])
+
+
 def _frame_number(path: str) -> tuple[int, str]:
     stem = os.path.splitext(os.path.basename(path))[0]
     return (int(stem), stem) if stem.isdigit() else (-1, stem)

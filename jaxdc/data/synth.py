@@ -333,12 +333,12 @@ def _render_frame(pose: np.ndarray, K: np.ndarray, height: int, width: int, boxe
 
 
 def render_sequence(seed: int, frames: int, height: int, width: int, *, translation_per_frame: float = 0.04,
-                    rotation_deg: float = 8.0) -> SyntheticSequence:
+                    rotation_deg: float = 8.0, K: np.ndarray | None = None) -> SyntheticSequence:
     """Render one scene seen along a smooth trajectory (pure numpy, deterministic in `seed`).
 
     The camera moves about `translation_per_frame` metres per frame and turns up to `rotation_deg`
-    degrees in yaw (half of that in pitch, a quarter in roll) over a long sequence. K is NYU's
-    half-resolution camera scaled to the image size (`nyu_intrinsics`). Depth is valid (> 0) at every
+    degrees in yaw (half of that in pitch, a quarter in roll) over a long sequence. K (3,3) pixels defaults
+    to NYU's half-resolution camera scaled to the image size (`nyu_intrinsics`). Depth is valid (> 0) at every
     pixel. Tiny images (e.g. 24x32) render fast (~10 ms a frame) with smoother textures, since detail
     below ~2 pixels is faded out rather than aliased.
     """
@@ -348,7 +348,7 @@ def render_sequence(seed: int, frames: int, height: int, width: int, *, translat
     rng = np.random.default_rng(seed)
     boxes, textures = _make_scene(rng)
     poses = _trajectory(rng, frames, translation_per_frame, rotation_deg)
-    K = nyu_intrinsics(height, width)
+    K = nyu_intrinsics(height, width) if K is None else np.asarray(K, np.float64)
     rgb = np.empty((frames, height, width, 3), np.float32)
     depth = np.empty((frames, height, width), np.float32)
     for k in range(frames):
