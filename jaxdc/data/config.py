@@ -7,11 +7,11 @@ import dataclasses
 
 @dataclasses.dataclass(frozen=True)
 class DataConfig:
-    dataset: str = "synthetic"  # "synthetic" (VOID layout, rendered by `jaxdc synth`), "void" or "nyu"
+    dataset: str = "synthetic"  # "synthetic" (VOID layout, rendered by `jaxdc synth`), "void", "nyu" or "tum"
     root: str = "data/synthetic"  # dataset root (for VOID/synthetic: the density folder with the list files)
     height: int = 96  # training crop height in pixels (static shape of every batch)
     width: int = 128  # training crop width in pixels
-    num_sparse: int = 500  # sparse points drawn per image where the dataset does not fix them (NYU)
+    num_sparse: int = 500  # sparse points drawn per image where the dataset does not fix them (NYU, TUM)
     adjacent_offsets: tuple[int, ...] = (-2, 2)  # adjacent frames j = i + offset, clipped to the sequence
     sparse_variant: str = ""  # VOID-layout sparse lists <split>_sparse_depth_<variant>.txt ("" = the plain list)
     pose_table: str = ""  # pose table joined to training samples ("" = <root>/poses_train.npz)

@@ -68,14 +68,14 @@ def read_rgb(path: str | os.PathLike) -> np.ndarray:
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB).astype(np.float32) / 255.0
 
 
-def read_depth(path: str | os.PathLike) -> np.ndarray:
-    """16-bit depth PNG -> (H,W) float32 metres (value / 256; 0 = no value)."""
+def read_depth(path: str | os.PathLike, scale: float = DEPTH_SCALE) -> np.ndarray:
+    """16-bit depth PNG -> (H,W) float32 metres (value / scale: 256 for VOID, 5000 for TUM; 0 = no value)."""
     image = _decode_image(path)
     if image.dtype != np.uint16:
         raise InputDataError(path, f"expected a 16-bit depth PNG, got dtype {image.dtype}")
     if image.ndim != 2:
         raise InputDataError(path, f"expected a single-channel depth PNG, got shape {image.shape}")
-    return image.astype(np.float32) / np.float32(DEPTH_SCALE)
+    return image.astype(np.float32) / np.float32(scale)
 
 
 def read_validity(path: str | os.PathLike) -> np.ndarray:

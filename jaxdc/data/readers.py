@@ -1,4 +1,4 @@
-"""Which reader serves which dataset kind: `open_reader(data, split)` -> VoidDataset or NyuDataset.
+"""Which reader serves which dataset kind: `open_reader(data, split)` -> VoidDataset, NyuDataset or TumDataset.
 
 The one place that maps `DataConfig.dataset` to a reader. Kept apart from `pipeline` (which imports
 grain) so that the pose stage's spawned worker processes can open a reader without loading grain.
@@ -11,18 +11,19 @@ from collections.abc import Sequence
 
 from jaxdc.data.config import DataConfig
 from jaxdc.data.nyu import NyuDataset
+from jaxdc.data.tum import TumDataset
 from jaxdc.data.void import VoidDataset
 
-DATASET_KINDS = ("synthetic", "void", "nyu")  # "synthetic" is read with the VOID reader (same layout)
+DATASET_KINDS = ("synthetic", "void", "nyu", "tum")  # "synthetic" is read with the VOID reader (same layout)
 
 
 def open_reader(data: DataConfig, split: str, root: str | os.PathLike | None = None,
                 adjacent_offsets: Sequence[int] | None = None, sparse_variant: str | None = None,
-                num_sparse: int | None = None, seed: int = 0) -> VoidDataset | NyuDataset:
+                num_sparse: int | None = None, seed: int = 0) -> VoidDataset | NyuDataset | TumDataset:
     """The reader of `data.dataset` for one split; arguments left as None take the config's values.
 
     sparse_variant: VOID-layout sparse lists to read ("" = the plain ones; ignored for NYU);
-    num_sparse, seed: NYU's uniform draws per image (ignored for VOID, whose sparse maps are files).
+    num_sparse, seed: NYU's and TUM's uniform draws per image (ignored for VOID, whose sparse maps are files).
     Raises ValueError for an unknown `data.dataset`.
     """
     root = os.fspath(root if root is not None else data.root)
@@ -32,4 +33,6 @@ def open_reader(data: DataConfig, split: str, root: str | os.PathLike | None = N
         return VoidDataset(root, split, offsets, sparse_variant=variant or None)
     if data.dataset == "nyu":
         return NyuDataset(root, split, num_sparse=num_sparse or data.num_sparse, seed=seed, adjacent_offsets=offsets)
+    if data.dataset == "tum":
+        return TumDataset(root, split, num_sparse=num_sparse or data.num_sparse, seed=seed, adjacent_offsets=offsets)
     raise ValueError(f"data.dataset must be one of {DATASET_KINDS}, got {data.dataset!r}")
