@@ -1,6 +1,7 @@
 """NYU-Depth-v2 with the paper's settings (batch 12, Adam 1e-4 halved every 15 epochs, 60 epochs, 500 points).
 
-Run: `jaxdc poses --data data/nyudepthv2 --split train`, then `jaxdc train --config configs/nyu.py`
+Run: `jaxdc poses --config configs/nyu.py --data data/nyudepthv2 --split train`, then
+`jaxdc train --config configs/nyu.py`
 (`--set data.root=...` for another location), then `jaxdc eval --checkpoint runs/nyu --data data/nyudepthv2`.
 Run time on 2 CPU cores: not practical. The whole train step of this network runs at 0.16 images/s
 at batch 1 with `model.remat` (benchmarks/results/train_step.md), so 60 epochs take months;

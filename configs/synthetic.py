@@ -1,13 +1,15 @@
 """Default experiment: the embedded synthetic dataset, small enough to train on 2 CPU cores in minutes.
 
 Run: `jaxdc demo` trains this config for 300 steps (`train.num_steps=300`) on 30 rendered rooms of 8
-frames at 96x128 and evaluates it on the last 5 rooms: 4 min 49 s in all on an idle 2-core CPU, and
-Ours RMSE 0.1341 m against 0.1536 m for linear interpolation (docs/evaluation.md, "The demo").
+frames at 96x128 and evaluates it on the last 5 rooms: about 5 min in all on an idle 2-core CPU (24 min
+on one shared with other jobs), and Ours RMSE 0.1346 m against 0.1536 m for linear interpolation
+(results/demo/REPORT.md; docs/evaluation.md, "Results on the synthetic data").
 As written (600 steps), `jaxdc synth --out data/synthetic ...`, `jaxdc poses --data data/synthetic`,
 `jaxdc train --config configs/synthetic.py`: run time and result not yet measured.
 
 Deviations from the paper's settings (configs/nyu.py), all for a short CPU run, each measured on the
-demo's data (6 scenes x 20 frames at 96x128, 150 steps; docs/evaluation.md, "The demo"):
+demo's data (6 scenes x 20 frames at 96x128, 150 steps; docs/evaluation.md, "Results on the synthetic
+data"):
 - a smaller network: one residual block per stage, base width 16, C = 16, T = 3, 2-layer MLPs of 16,
   window radius 3 (98 % exact 3-D neighbours, vs 99.9 % at r = 4 for 1.7x the candidates);
 - the scaffold input, so that D0 starts from a good interpolation instead of learning one;
@@ -18,7 +20,7 @@ demo's data (6 scenes x 20 frames at 96x128, 150 steps; docs/evaluation.md, "The
   term supervises propagation where there is no measurement;
 - learning rate 1e-3 (1e-4 learns too little in a few hundred steps).
 Like every config it keeps the DataConfig default of no zoom augmentation (a zoom thins the sparse points
-in the crop, and the network then over-corrects the denser test input; docs/evaluation.md, "The demo").
+in the crop, and the network then over-corrects the denser test input; docs/evaluation.md).
 """
 
 from jaxdc.config import Config

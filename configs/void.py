@@ -1,7 +1,9 @@
 """VOID (500 VIO points) with the paper's settings (batch 12, Adam 1e-4 halved every 15 epochs, 60 epochs).
 
-Run: `jaxdc poses --data data/void_release/void_500 --split train`, then `jaxdc train --config configs/void.py`
-(`--set data.root=...` for another location), then `jaxdc eval --checkpoint runs/void --data data/void_release/void_500`.
+Run: `jaxdc poses --config configs/void.py --data data/void_release/void_500 --split train`, then
+`jaxdc train --config configs/void.py`
+(`--set data.root=...` for another location), then
+`jaxdc eval --checkpoint runs/void --data data/void_release/void_500`.
 Run time on 2 CPU cores: not practical. The whole train step of this network runs at 0.16 images/s
 at batch 1 with `model.remat` already at NYU's 228x304 (benchmarks/results/train_step.md), and VOID's
 frames are 480x640, so 60 epochs take months; the config is meant for a GPU, where it has not yet been

@@ -41,7 +41,8 @@ def layering_violations(layer: str, source: str) -> set[str]:
 
 def test_imported_layers_sees_deferred_imports():
     # Negative control: a deferred import inside a function is a violation as much as a top-level one.
-    source = "import os\nfrom jaxdc.eval import metrics\n\ndef f():\n    from jaxdc.train.checkpoint import load_model\n"
+    source = ("import os\nfrom jaxdc.eval import metrics\n\n"
+              "def f():\n    from jaxdc.train.checkpoint import load_model\n")
     assert imported_layers(source) == {"eval", "train"}
     assert layering_violations("eval", source) == {"train"}
 

@@ -17,7 +17,8 @@ How each map is resampled (no depth value is ever invented):
   (where several land on one pixel the nearest surface, the minimum depth, wins); the number of points
   is unchanged by upscaling, and only collisions remove points when downscaling. So a zoom followed by
   a crop of the original size keeps ~1/s^2 of the points: the sparse input of training gets sparser than
-  that of the test. This is why `DataConfig.scale_range` defaults to no zoom (docs/evaluation.md, "The demo");
+  that of the test. This is why `DataConfig.scale_range` defaults to no zoom (docs/evaluation.md,
+  "Results on the synthetic data");
 - dense gt: nearest neighbour with the pixel-centre convention (each output pixel copies the input pixel
   containing its centre), so holes stay holes and no mixed depths appear at edges.
 

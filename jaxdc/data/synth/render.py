@@ -18,7 +18,8 @@ import dataclasses
 
 import numpy as np
 
-from jaxdc.data.synth.scene import LIGHT, ROOM_X, ROOM_Y, ROOM_Z0, ROOM_Z1, Box, Texture, make_scene, nyu_intrinsics, trajectory
+from jaxdc.data.synth.scene import (LIGHT, ROOM_X, ROOM_Y, ROOM_Z0, ROOM_Z1, Box, Texture, make_scene,
+                                    nyu_intrinsics, trajectory)
 from jaxdc.errors import InputDataError
 
 
