@@ -158,9 +158,14 @@ class Propagation(nnx.Module):
         index = jnp.broadcast_to(index, depth.shape[:3] + (self.k,))
         return index, jnp.broadcast_to(valid, index.shape), positions, jnp.broadcast_to(scale, depth.shape)
 
+    @staticmethod
+    def _slot_mask(valid: jax.Array) -> jax.Array:
+        """(..., 1 + k) bool over [self, neighbours]: the self slot is always valid."""
+        return jnp.concatenate([jnp.ones(valid.shape[:-1] + (1,), bool), valid], axis=-1)
+
     def _weights(self, logits: jax.Array | None, valid: jax.Array) -> jax.Array:
         """beta (N, H, W, 1 + k) over [self, neighbours]: softmax of logits, or uniform when attention is off."""
-        mask = jnp.concatenate([jnp.ones(valid.shape[:-1] + (1,), bool), valid], axis=-1)
+        mask = self._slot_mask(valid)
         if logits is None:
             return mask / jnp.sum(mask, axis=-1, keepdims=True)
         return jax.nn.softmax(jnp.where(mask, logits, -jnp.inf), axis=-1)
@@ -204,7 +209,7 @@ class Propagation(nnx.Module):
         """
         index, valid, positions, scale = self._broadcast_neighbours(depth, K)
         beta = self._per_edge_attention(x, depth, index, valid, positions, scale)[-1]
-        return beta, jnp.concatenate([jnp.ones(valid.shape[:-1] + (1,), bool), valid], axis=-1)
+        return beta, self._slot_mask(valid)
 
     def _step_per_edge(self, x, depth, index, valid, positions, scale):
         """Reference form: gather x_j, concatenate the edge inputs, run psi and phi on every edge."""
