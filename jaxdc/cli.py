@@ -77,7 +77,7 @@ def _run_synth(args) -> int:
     if args.format == "nyu":
         from jaxdc.config import ConfigError
         from jaxdc.data.nyu import RAW_SHAPE
-        from jaxdc.data.nyu_writer import write_nyu_dataset
+        from jaxdc.data.synth import write_nyu_dataset
         if (args.height, args.width) not in ((None, None), RAW_SHAPE):
             raise ConfigError(f"--format nyu writes {RAW_SHAPE[0]}x{RAW_SHAPE[1]} frames (the release's size); "
                               f"got --height {args.height} --width {args.width}")
@@ -142,7 +142,7 @@ def _eval_parser(sub) -> None:
 
 
 def _run_eval(args) -> int:
-    from jaxdc.eval.evaluate import run_eval_command
+    from jaxdc.workflows.evaluate_checkpoints import run_eval_command
     return run_eval_command(checkpoints=args.checkpoint, data=args.data, protocol=args.protocol,
                             sparsity=args.sparsity, split=args.split, out=args.out)
 
@@ -156,7 +156,7 @@ def _ablate_parser(sub) -> None:
 
 def _run_ablate(args) -> int:
     config = _load_config(args)
-    from jaxdc.eval.ablate import run_ablation
+    from jaxdc.workflows.ablate import run_ablation
     run_ablation(config, out=args.out)
     return 0
 
@@ -172,7 +172,7 @@ def _complete_parser(sub) -> None:
 
 
 def _run_complete(args) -> int:
-    from jaxdc.eval.complete import complete_command
+    from jaxdc.workflows.complete import complete_command
     return complete_command(rgb=args.rgb, sparse=args.sparse, intrinsics=args.intrinsics,
                             checkpoint=args.checkpoint, out=args.out)
 
@@ -199,7 +199,7 @@ def _demo_parser(sub) -> None:
 
 
 def _run_demo(args) -> int:
-    from jaxdc.eval.demo import run_demo
+    from jaxdc.workflows.demo import run_demo
     report = run_demo(args.out, smoke=args.smoke)
     print(f"report: {report}")
     return 0

@@ -8,7 +8,7 @@ Validation split (`val_scenes` = V > 0): the last V scene folders of `train/` (s
 "val"; split "train" then leaves them out (`jaxdc.data.void.validation_sequences`). The release's own
 `val/` folder is the test split, never the validation split.
 
-Protocol: bilinear resize 480x640 -> 240x320 (cv2.INTER_LINEAR, which at an exact factor
+Protocol (docs/data.md): bilinear resize 480x640 -> 240x320 (cv2.INTER_LINEAR, which at an exact factor
 of 1/2 averages each 2x2 block), then the centre crop 228 (rows) x 304 (cols). Depth is resized the
 same way but normalised by the resized validity, so holes neither pull valid depth towards 0 nor
 create half-depth pixels: a pixel is valid where any of its 2x2 block is, and holds the mean of the
@@ -51,7 +51,7 @@ NYU_K = np.array([[NYU_FX, 0.0, NYU_CX], [0.0, NYU_FY, NYU_CY], [0.0, 0.0, 1.0]]
 def raw_intrinsics() -> np.ndarray:
     """(3,3) float64: the K of a stored 480x640 frame that the protocol (resize by 1/2, centre crop) maps to
     exactly NYU_K in our pixel-centre convention: f = 2 f_crop, c = 2 (c_crop + offset + 0.5) - 0.5. What
-    frames written for this reader must be rendered with (`jaxdc.data.nyu_writer`)."""
+    frames written for this reader must be rendered with (`jaxdc.data.synth.write_nyu`)."""
     top = (RESIZED_SHAPE[0] - CROP_SHAPE[0]) // 2
     left = (RESIZED_SHAPE[1] - CROP_SHAPE[1]) // 2
     return np.array([[2 * NYU_FX, 0.0, 2 * (NYU_CX + left + 0.5) - 0.5],
