@@ -129,8 +129,8 @@ class VoidDataset(SequenceFrames):
         self.sparse_variant = sparse_variant
         if not os.path.isdir(self.root):
             raise InputDataError(self.root, "dataset root not found")
-        self._list_split = split_source(split, val_scenes, self.root)
         variant = sparse_variant or None
+        self._list_split = split_source(split, val_scenes, self.root)
         self._list_files: dict[str, str] = {}  # role -> list file actually read
         self._images = self._read_list(layout.IMAGE, required=True)
         self._sparse = self._read_list(layout.SPARSE_DEPTH, required=True, variant=variant)
@@ -159,8 +159,8 @@ class VoidDataset(SequenceFrames):
     # -- list files ---------------------------------------------------------------------------------------
 
     def _read_list(self, role: str, required: bool, variant: str | None = None) -> list[str] | None:
-        """Entries of the list `<root>/<split>_<role>[_<variant>].txt` as paths, or None if the optional
-        list is absent."""
+        """Entries of the list `<root>/<split>_<role>[_<variant>].txt` as paths (the train lists for split
+        "val"), or None if the optional list is absent."""
         path = os.path.join(self.root, layout.list_file_name(self._list_split, role, variant))
         if not os.path.isfile(path):
             if required:

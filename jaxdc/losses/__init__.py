@@ -27,8 +27,7 @@ import jax.numpy as jnp
 from jaxdc.geometry.camera import scale_intrinsics
 from jaxdc.geometry.pyramid import empty_mask_pyramid, pyramid
 from jaxdc.geometry.sampling import inverse_warp
-# Re-exported: callers write `from jaxdc.losses import LossConfig`.
-from jaxdc.losses.config import SUPERVISION_MODES, LossConfig
+from jaxdc.losses.config import SUPERVISION_MODES, LossConfig  # re-exported: `from jaxdc.losses import LossConfig`
 
 
 def _safe_divide(numerator: jax.Array, denominator: jax.Array) -> jax.Array:
