@@ -77,7 +77,7 @@ def _run_synth(args) -> int:
     if args.format == "nyu":
         from jaxdc.config import ConfigError
         from jaxdc.data.nyu import RAW_SHAPE
-        from jaxdc.data.nyu_writer import write_nyu_dataset
+        from jaxdc.data.synth import write_nyu_dataset
         if (args.height, args.width) not in ((None, None), RAW_SHAPE):
             raise ConfigError(f"--format nyu writes {RAW_SHAPE[0]}x{RAW_SHAPE[1]} frames (the release's size); "
                               f"got --height {args.height} --width {args.width}")

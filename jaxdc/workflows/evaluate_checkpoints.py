@@ -1,4 +1,4 @@
-"""`jaxdc eval`: trained checkpoints and the classical baselines on one test split -> results and tables.
+"""`jaxdc eval`: trained checkpoints and the classical baselines on one split -> results and tables.
 
 Loading a checkpoint needs the training layer (`jaxdc.train.checkpoint.load_model`), which the
 evaluation library (`jaxdc.eval`) must not import; this module joins the two. What is evaluated and

@@ -11,7 +11,7 @@ import pytest
 from jaxdc.cli import main
 from jaxdc.config import load_config
 from jaxdc.data.nyu import CROP_SHAPE, NYU_K, NyuDataset
-from jaxdc.data.nyu_writer import write_nyu_dataset
+from jaxdc.data.synth import write_nyu_dataset
 from jaxdc.data.synth import render_sequence, scene_seed
 from jaxdc.errors import InputDataError
 from jaxdc.poses.stage import run_pose_command

@@ -24,7 +24,8 @@ import h5py
 import numpy as np
 
 from jaxdc.data.nyu import RAW_SHAPE, raw_intrinsics
-from jaxdc.data.synth import default_test_scenes, render_sequence, scene_seed
+from jaxdc.data.synth.render import render_sequence
+from jaxdc.data.synth.write import default_test_scenes, scene_seed
 from jaxdc.errors import InputDataError
 
 
