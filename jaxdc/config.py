@@ -2,7 +2,8 @@
 
 A config file is plain Python with a `get_config() -> Config`. Command lines override single fields
 with `--set section.field=value`; the value is parsed as a Python literal and must match the field's
-type. An unknown section or field is an error (a typo must never be silently ignored).
+type. An unknown section or field is an error (a typo must never be silently ignored). A loaded config
+is validated (`validate_config`): a value no run can use is a ConfigError naming the field.
 """
 
 from __future__ import annotations
@@ -16,15 +17,12 @@ import typing
 from typing import Any
 
 from jaxdc.data.config import DataConfig
+from jaxdc.errors import ConfigError
 from jaxdc.eval.config import EvalConfig
 from jaxdc.losses import LossConfig
 from jaxdc.model.config import ModelConfig
 from jaxdc.poses.config import PoseConfig
 from jaxdc.train.config import TrainConfig
-
-
-class ConfigError(ValueError):
-    """A config file or override that cannot be applied."""
 
 
 @dataclasses.dataclass
@@ -68,7 +66,34 @@ def load_config(path: str | os.PathLike, overrides: list[str] | tuple[str, ...] 
     config = module.get_config()
     if not isinstance(config, Config):
         raise ConfigError(f"{path}: get_config() returned {type(config).__name__}, not jaxdc.config.Config")
-    return apply_overrides(config, overrides)
+    return validate_config(apply_overrides(config, overrides))
+
+
+def validate_config(config: Config) -> Config:
+    """Returns `config` unchanged; ConfigError listing every field whose value no run can use.
+
+    The ranges live with each section (`problems()` of its config class); the checks that need another
+    layer's constants (protocol names, pose-stage options, one weight per propagation step) are here.
+    """
+    from jaxdc.eval.metrics import PROTOCOLS
+    from jaxdc.poses.estimate import validate_pose_config
+
+    problems = []
+    for section in (config.data, config.model, config.loss, config.train, config.eval):
+        problems += section.problems()
+    if config.eval.protocol not in PROTOCOLS:
+        problems.append(f"eval.protocol={config.eval.protocol!r}: must be one of {tuple(PROTOCOLS)}")
+    steps = config.model.propagation_steps
+    if config.loss.step_weights and len(config.loss.step_weights) != steps:
+        problems.append(f"loss.step_weights={config.loss.step_weights!r}: needs one weight per propagation step "
+                        f"(model.propagation_steps={steps}) or none")
+    try:
+        validate_pose_config(config.poses)
+    except ValueError as e:
+        problems.append(str(e))
+    if problems:
+        raise ConfigError("; ".join(problems))
+    return config
 
 
 def apply_overrides(config: Config, overrides: list[str] | tuple[str, ...]) -> Config:
@@ -128,7 +153,29 @@ def _parse_value(raw: str, annotation: Any, current: Any, key: str) -> Any:
     if current is not None and not isinstance(value, type(current)):
         raise ConfigError(
             f"override {key!r}: expected {type(current).__name__}, got {type(value).__name__} ({raw!r})")
+    if isinstance(value, tuple):
+        value = _check_elements(value, annotation, key, raw)
     return value
+
+
+def _check_elements(value: tuple, annotation: Any, key: str, raw: str) -> tuple:
+    """`value` with its elements checked against a `tuple[T, ...]` or `tuple[T1, T2]` annotation (ints
+    accepted, and converted, where floats are expected)."""
+    args = typing.get_args(annotation)
+    if not args:
+        return value
+    types = [args[0]] * len(value) if len(args) == 2 and args[1] is Ellipsis else list(args)
+    if len(types) != len(value):
+        raise ConfigError(f"override {key!r}: expected {len(types)} elements, got {len(value)} ({raw!r})")
+    checked = []
+    for element, expected in zip(value, types):
+        if expected is float and isinstance(element, int) and not isinstance(element, bool):
+            element = float(element)
+        if not isinstance(element, expected) or (expected is int and isinstance(element, bool)):
+            raise ConfigError(f"override {key!r}: expected elements of type {expected.__name__}, got "
+                              f"{type(element).__name__} {element!r} ({raw!r})")
+        checked.append(element)
+    return tuple(checked)
 
 
 def config_to_dict(config: Config) -> dict:

@@ -1,8 +1,15 @@
-"""The one error type for bad input data, so callers can catch it and users see file + problem."""
+"""The error types the `jaxdc` command turns into one-line messages and exit codes.
+
+- `InputDataError`: bad input data (a missing or corrupt file, a wrong shape, NaN depth): exit 1.
+- `ConfigError`: a config value or command-line argument that cannot be used: exit 2.
+- `TrainingDiverged`: training stopped because too many consecutive steps were not finite: exit 1.
+- `Interrupted`: SIGINT / SIGTERM arrived and the command stopped cleanly: exit 128 + signal (130 / 143).
+"""
 
 from __future__ import annotations
 
 import os
+import signal
 
 
 class InputDataError(ValueError):
@@ -16,3 +23,20 @@ class InputDataError(ValueError):
         self.source = str(source)
         self.problem = problem
         super().__init__(f"{self.source}: {problem}")
+
+
+class ConfigError(ValueError):
+    """A config file, config value or override that cannot be used; the message names the field."""
+
+
+class TrainingDiverged(RuntimeError):
+    """Training stopped after `train.max_nonfinite_steps` consecutive steps with a non-finite loss or gradient."""
+
+
+class Interrupted(Exception):
+    """The command was asked to stop by a signal and has saved its work; `exit_code` is 128 + the signal."""
+
+    def __init__(self, signum: int, message: str):
+        self.signum = signum
+        self.exit_code = 128 + signum
+        super().__init__(f"{signal.Signals(signum).name}: {message}")

@@ -17,10 +17,12 @@ Normalisations (every term is a mean, so its size does not depend on the image o
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import jax
 import jax.numpy as jnp
 
+from jaxdc.field_checks import FieldChecks
 from jaxdc.geometry.camera import scale_intrinsics
 from jaxdc.geometry.pyramid import empty_mask_pyramid, pyramid
 from jaxdc.geometry.sampling import inverse_warp
@@ -37,6 +39,17 @@ class LossConfig:
     step_weights: tuple[float, ...] = ()  # weight per propagation step output (auxiliary loss); () = all 1
     d0_weight: float = 1.0  # weight of Eq. 12 on the raw initial depth D0 (0 = propagation outputs only)
     sparse_holdout: float = 0.0  # fraction of sparse points hidden from the network each step, kept as targets
+
+    def problems(self) -> list[str]:
+        """Values no run can use (`jaxdc.field_checks`); [] when the section is usable."""
+        checks = FieldChecks("loss", self)
+        checks.non_negative("sparse_weight", "gamma_photometric", "gamma_smoothness", "d0_weight")
+        checks.positive("intensity_scale")
+        checks.at_least(1, "photometric_scales")
+        checks.fraction("sparse_holdout")
+        checks.require("step_weights", all(math.isfinite(w) and w >= 0 for w in self.step_weights),
+                       "must be finite weights >= 0")
+        return checks.problems
 
 
 def _safe_divide(numerator: jax.Array, denominator: jax.Array) -> jax.Array:

@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 
+from jaxdc.field_checks import FieldChecks
+
+DATASET_KINDS = ("synthetic", "void", "nyu")  # "synthetic" is read with the VOID reader (same layout)
+
 
 @dataclasses.dataclass(frozen=True)
 class DataConfig:
@@ -30,3 +34,22 @@ class DataConfig:
     eval_batch_size: int = 1  # images per eval batch (the last batch is padded, padded rows have index -1)
     eval_height: int = 0  # eval centre-crop height (0 = full frame)
     eval_width: int = 0  # eval centre-crop width (0 = full frame)
+
+    def problems(self) -> list[str]:
+        """Values no run can use (`jaxdc.field_checks`); [] when the section is usable. Whether the crop
+        fits the images is checked when the images are read (`jaxdc.data.pipeline`)."""
+        checks = FieldChecks("data", self)
+        checks.one_of("dataset", DATASET_KINDS)
+        checks.at_least(1, "height", "width", "num_sparse", "eval_batch_size")
+        checks.at_least(0, "num_workers", "read_threads", "prefetch", "eval_height", "eval_width")
+        checks.require("adjacent_offsets", bool(self.adjacent_offsets) and all(self.adjacent_offsets),
+                       "must be nonzero frame offsets, at least one")
+        checks.require("scale_range", len(self.scale_range) == 2 and 0 < self.scale_range[0] <= self.scale_range[1],
+                       "must be (low, high) with 0 < low <= high")
+        checks.fraction("flip_prob", include_one=True)
+        for name in ("brightness", "contrast", "saturation"):
+            checks.fraction(name)
+        checks.require("eval_width", bool(self.eval_height) == bool(self.eval_width),
+                       f"set data.eval_height and data.eval_width both (a centre crop) or neither "
+                       f"(data.eval_height={self.eval_height})")
+        return checks.problems

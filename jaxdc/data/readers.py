@@ -9,11 +9,9 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 
-from jaxdc.data.config import DataConfig
+from jaxdc.data.config import DATASET_KINDS, DataConfig
 from jaxdc.data.nyu import NyuDataset
 from jaxdc.data.void import VoidDataset
-
-DATASET_KINDS = ("synthetic", "void", "nyu")  # "synthetic" is read with the VOID reader (same layout)
 
 
 def open_reader(data: DataConfig, split: str, root: str | os.PathLike | None = None,

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from jaxdc.field_checks import FieldChecks
+
 
 @dataclasses.dataclass(frozen=True)
 class EvalConfig:
@@ -12,3 +14,13 @@ class EvalConfig:
     sparsity: tuple[int, ...] = (500,)  # sparse points per image at test time (one table row each)
     seed: int = 1234  # per-image test draws are seeded from (seed, image index): reproducible tables
     ablation_sparsity: tuple[int, ...] = (200, 500, 800)  # `jaxdc ablate`: train (= test) points per variant
+
+    def problems(self) -> list[str]:
+        """Values no evaluation can use (`jaxdc.field_checks`); [] when the section is usable. The protocol
+        name is checked against `jaxdc.eval.metrics.PROTOCOLS` by `jaxdc.config.validate_config`."""
+        checks = FieldChecks("eval", self)
+        checks.one_of("split", ("train", "test"))
+        for name in ("sparsity", "ablation_sparsity"):
+            checks.require(name, bool(getattr(self, name)) and all(n >= 1 for n in getattr(self, name)),
+                           "must be positive point counts, at least one")
+        return checks.problems

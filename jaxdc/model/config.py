@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from jaxdc.field_checks import FieldChecks
+
 
 @dataclasses.dataclass(frozen=True)
 class ModelConfig:
@@ -27,3 +29,13 @@ class ModelConfig:
     # memory is per block, and on CPU a block's edge tensors stay in cache (fwd+bwd at 228x304 2x faster than one
     # block, 8x less memory; 3-4k pixels measured best from 120x160 to 480x640). A GPU may prefer H * W.
     propagation_block_pixels: int = 4096
+
+    def problems(self) -> list[str]:
+        """Values no network can be built with (`jaxdc.field_checks`); [] when the section is usable."""
+        checks = FieldChecks("model", self)
+        checks.one_of("encoder_depth", (10, 18, 34))
+        checks.at_least(1, "base_width", "guidance_channels", "norm_groups", "propagation_steps", "num_neighbours",
+                        "window_radius", "window_dilation", "mlp_hidden", "propagation_block_pixels")
+        checks.at_least(2, "mlp_layers")
+        checks.positive("d0_log_range")
+        return checks.problems

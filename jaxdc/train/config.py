@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from jaxdc.field_checks import FieldChecks
+
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
@@ -15,4 +17,14 @@ class TrainConfig:
     log_every: int = 10  # steps between JSON metric lines
     checkpoint_every: int = 200  # steps between orbax checkpoints
     max_checkpoints: int = 2  # checkpoints kept on disk
+    max_nonfinite_steps: int = 5  # training stops after this many consecutive steps with a non-finite loss/gradient
     workdir: str = "runs/synthetic"  # metrics.jsonl, checkpoints/ and config.json go here
+
+    def problems(self) -> list[str]:
+        """Values no run can use (`jaxdc.field_checks`); [] when the section is usable."""
+        checks = FieldChecks("train", self)
+        checks.at_least(1, "batch_size", "log_every", "checkpoint_every", "max_checkpoints", "max_nonfinite_steps")
+        checks.at_least(0, "num_steps")
+        checks.positive("learning_rate", "lr_halving_epochs", "epochs")
+        checks.require("workdir", bool(self.workdir.strip()), "must name a folder")
+        return checks.problems
