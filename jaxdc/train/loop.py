@@ -13,15 +13,24 @@ processes (started from the JAXDC_* environment variables of that module) each r
 every batch, and only process 0 writes config.json, metrics, TensorBoard and the progress bar. With one
 device nothing of that is involved.
 
-`resume=True` restores the latest checkpoint (parameters, optimiser state, step, RNG key, data iterator
-position) and continues; because every batch is a pure function of (seed, step) and the step is
-deterministic, the continued run matches an uninterrupted one step for step. Metric lines logged after
-that checkpoint by the interrupted run are dropped.
+`resume=True` restores the newest good checkpoint (parameters, optimiser state, step, RNG key, data
+iterator position; a damaged one is set aside, `jaxdc.train.checkpoint`) and continues; because every
+batch is a pure function of (seed, step) and the step is deterministic, the continued run matches an
+uninterrupted one step for step. Metric lines logged after that checkpoint by the interrupted run are
+dropped. The stored config must equal the current one (`jaxdc.train.resume`).
+
+Nothing lost, nothing silently wrong: the workdir is locked for the run (`workdir_lock`); SIGINT or
+SIGTERM saves a checkpoint of the current step and raises `Interrupted`; `train.max_nonfinite_steps`
+consecutive steps with a non-finite loss or gradient raise `TrainingDiverged` (the last checkpoint,
+of finite parameters, is kept); a batch without any sparse point is an InputDataError. Non-finite
+values are written to metrics.jsonl as `null` (bare NaN is not JSON).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import math
 import os
 import time
 
@@ -29,12 +38,16 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
-from jaxdc.config import Config, ConfigError, config_to_json
+from jaxdc.config import Config, config_to_json, validate_config
 from jaxdc.data.pipeline import make_train_iterator, steps_per_epoch
+from jaxdc.errors import ConfigError, InputDataError, Interrupted, TrainingDiverged
+from jaxdc.interrupts import StopRequests
 from jaxdc.train import distributed
 from jaxdc.train.checkpoint import CHECKPOINTS, Checkpointer
+from jaxdc.train.resume import check_resume_config
 from jaxdc.train.state import build_model, create_train_state
 from jaxdc.train.step import optimizer_and_step, step_inputs
+from jaxdc.train.workdir_lock import WorkdirLock
 
 LATEST_VALUE_METRICS = ("skipped", "learning_rate")  # logged as the window's last value, not its mean
 
@@ -45,11 +58,13 @@ def total_steps(config: Config, epoch_steps: int) -> int:
 
 
 def summarise(window: list[dict], seconds: float, batch_size: int) -> dict:
-    """One log record from the host metrics of consecutive steps (module docstring)."""
+    """One log record from the host metrics of consecutive steps (module docstring); a non-finite mean
+    (a NaN loss in the window) becomes None, written as JSON `null`."""
     record = {}
     for key in window[0]:
         values = [float(m[key]) for m in window]
-        record[key] = values[-1] if key in LATEST_VALUE_METRICS else float(np.mean(values))
+        value = values[-1] if key in LATEST_VALUE_METRICS else float(np.mean(values))
+        record[key] = value if math.isfinite(value) else None
     record["images_per_sec"] = len(window) * batch_size / seconds
     record["seconds_per_step"] = seconds / len(window)
     return record
@@ -72,7 +87,8 @@ class _TensorBoard:
     def write(self, step: int, record: dict) -> None:
         if self.writer is not None:
             for key, value in record.items():
-                self.writer.add_scalar(key, value, step=step)
+                if value is not None:
+                    self.writer.add_scalar(key, value, step=step)
             self.writer.flush()
 
     def close(self) -> None:
@@ -90,27 +106,57 @@ def _truncate_metrics(path: str, step: int) -> None:
         f.writelines(kept)
 
 
-def train(config: Config, resume: bool = False) -> dict:
+def _prepare_workdir(checkpointer: Checkpointer, config: Config, resume: bool, allow_config_change: bool,
+                     workdir: str) -> None:
+    """Refuses a fresh run into a workdir with checkpoints, and a resume whose config differs
+    (`jaxdc.train.resume`); both before anything in the workdir is written."""
+    latest = checkpointer.latest_step()
+    if latest is None:
+        return
+    if not resume:
+        raise ConfigError(f"{workdir} already holds checkpoints of a run (newest: step {latest}): continue it with "
+                          "--resume, or choose another train.workdir (or delete its checkpoints/ to start over)")
+    stored = checkpointer.stored_config()
+    if stored is not None:
+        for change in check_resume_config(stored, config, allow_config_change, workdir):
+            print(f"resume: accepted config change {change}")
+
+
+def _check_has_sparse_points(batch: dict, step: int, config: Config) -> None:
+    if not np.any(np.asarray(batch["sparse"]) > 0):
+        frames = np.asarray(batch["index"]).tolist()
+        raise InputDataError(config.data.root, f"the training batch of step {step} (frame indices {frames}) holds "
+                                               "no sparse depth point: the sparse-depth files of this dataset "
+                                               f"(data.sparse_variant={config.data.sparse_variant!r}) are empty")
+
+
+def train(config: Config, resume: bool = False, allow_config_change: bool = False) -> dict:
     """Trains `config` in config.train.workdir; returns a summary dict.
 
     Summary keys: workdir, checkpoint_dir, start_step, steps (final step), steps_per_epoch, final
     (the last metrics record), steps_per_sec (steady state: excluding the first window, which compiles;
     null if there was only one window).
-    A fresh run refuses a workdir that already holds checkpoints (ConfigError): pass resume=True to
-    continue it, or choose another train.workdir.
+    ConfigError: an invalid config, a workdir in use by another run, a fresh run into a workdir that
+    already holds checkpoints (pass resume=True to continue it, or choose another train.workdir), or a
+    resume whose config differs from the stored one (`jaxdc.train.resume`; allow_config_change lets the
+    safe fields differ). Interrupted on SIGINT/SIGTERM, TrainingDiverged on a run gone non-finite
+    (module docstring).
     """
-    for name in ("batch_size", "log_every", "checkpoint_every", "max_checkpoints"):
-        if getattr(config.train, name) < 1:
-            raise ConfigError(f"train.{name} must be >= 1, got {getattr(config.train, name)}")
+    validate_config(config)
     distributed.initialize_from_env()  # multi-host runs (JAXDC_COORDINATOR, ...); before any JAX computation
     logging = distributed.is_logging_process()
     workdir = os.path.abspath(config.train.workdir)
-    os.makedirs(workdir, exist_ok=True)
-    checkpointer = Checkpointer(os.path.join(workdir, CHECKPOINTS), config.train.max_checkpoints)
-    if not resume and checkpointer.latest_step() is not None:
-        checkpointer.close()
-        raise ConfigError(f"{workdir} already holds checkpoints of a run: resume it (--resume) or choose another "
-                          "train.workdir")
+    with contextlib.ExitStack() as stack:
+        if logging:  # the other processes of a multi-host run share process 0's workdir
+            stack.enter_context(WorkdirLock(workdir))
+        checkpointer = Checkpointer(os.path.join(workdir, CHECKPOINTS), config.train.max_checkpoints)
+        stack.callback(checkpointer.close)
+        _prepare_workdir(checkpointer, config, resume, allow_config_change, workdir)
+        return _train(config, checkpointer, workdir, logging)
+
+
+def _train(config: Config, checkpointer: Checkpointer, workdir: str, logging: bool) -> dict:
+    """`train` inside the locked, checked workdir."""
     if logging:
         with open(os.path.join(workdir, "config.json"), "w") as f:
             f.write(config_to_json(config) + "\n")
@@ -128,47 +174,71 @@ def train(config: Config, resume: bool = False) -> dict:
     else:
         iterator = make_train_iterator(config, start_step=0)
     metrics_path = os.path.join(workdir, "metrics.jsonl")
-    if resume and checkpointer.latest_step() is not None:
+    if checkpointer.latest_step() is not None:  # `train` let only a resume get here with checkpoints
         state = checkpointer.restore(state, iterator)
         if logging:
             _truncate_metrics(metrics_path, int(state.step))
             print(f"resuming {workdir} at step {int(state.step)}")
     elif logging and os.path.exists(metrics_path):
         os.remove(metrics_path)  # no checkpoint: a fresh run, whatever an earlier attempt logged
-    start = step = int(state.step)
+    start = step = saved = int(state.step)
 
     board = _TensorBoard(os.path.join(workdir, "tensorboard") if logging else None)
     batch_size = config.train.batch_size
     window, window_start, final, rates = [], time.perf_counter(), {}, []
+    non_finite_run = 0  # consecutive steps whose update was skipped
     progress = tqdm(total=num_steps, initial=step, desc="train", unit="step", disable=None if logging else True,
                     dynamic_ncols=True)
+
+    def log_window() -> None:
+        nonlocal window, window_start, final
+        host = jax.device_get(window)
+        seconds = time.perf_counter() - window_start
+        final = {"step": step, **summarise(host, seconds, batch_size)}
+        log.write(json.dumps(final, allow_nan=False) + "\n")
+        log.flush()
+        board.write(step, final)
+        if step - len(window) > start:  # not the compiling first window
+            rates.append(len(window) / seconds)
+        loss = "nan" if final["loss"] is None else f"{final['loss']:.4g}"
+        progress.set_postfix(loss=loss, img_s=f"{final['images_per_sec']:.1f}")
+        window, window_start = [], time.perf_counter()
+
     try:
-        with open(metrics_path if logging else os.devnull, "a") as log:
+        with open(metrics_path if logging else os.devnull, "a") as log, StopRequests() as stop:
             while step < num_steps:
-                batch = step_inputs(next(iterator))
+                batch = next(iterator)
+                _check_has_sparse_points(batch, step + 1, config)
+                batch = step_inputs(batch)
                 if mesh is not None:
                     batch = distributed.place_batch(batch, mesh)
                 state, metrics = train_step(state, batch)
                 step += 1
                 window.append(metrics)
+                non_finite_run = 0 if bool(metrics["finite"]) else non_finite_run + 1
+                if non_finite_run >= config.train.max_nonfinite_steps:
+                    log_window()
+                    raise TrainingDiverged(
+                        f"{workdir}: {non_finite_run} consecutive steps (up to step {step}) had a non-finite loss "
+                        f"or gradient (train.max_nonfinite_steps={config.train.max_nonfinite_steps}): stopped. "
+                        f"The last checkpoint (step {checkpointer.latest_step()}) is kept; see metrics.jsonl "
+                        "(null = not finite), and check the pose table and the data")
                 if step % config.train.log_every == 0 or step == num_steps:
-                    host = jax.device_get(window)
-                    seconds = time.perf_counter() - window_start
-                    final = {"step": step, **summarise(host, seconds, batch_size)}
-                    log.write(json.dumps(final) + "\n")
-                    log.flush()
-                    board.write(step, final)
-                    if step - len(window) > start:  # not the compiling first window
-                        rates.append(len(window) / seconds)
-                    progress.set_postfix(loss=f"{final['loss']:.4g}", img_s=f"{final['images_per_sec']:.1f}")
-                    window, window_start = [], time.perf_counter()
+                    log_window()
                 if step % config.train.checkpoint_every == 0 or step == num_steps:
                     checkpointer.save(state, iterator, config)
+                    saved = step
                 progress.update(1)
+                if stop.requested:
+                    if window:
+                        log_window()
+                    if saved != step:
+                        checkpointer.save(state, iterator, config)  # `train` waits for the write on the way out
+                    raise Interrupted(stop.signum, f"training stopped at step {step}; its checkpoint is saved in "
+                                                   f"{checkpointer.directory}: continue with --resume")
     finally:
         progress.close()
         board.close()
-        checkpointer.close()
     return {"workdir": workdir, "checkpoint_dir": checkpointer.directory, "start_step": start, "steps": step,
             "steps_per_epoch": epoch_steps, "final": final,
             "steps_per_sec": float(np.mean(rates)) if rates else None}
