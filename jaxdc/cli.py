@@ -1,13 +1,17 @@
 """The `jaxdc` command. Each subcommand parses its arguments here and calls one function of a layer.
 
 Imports of the layers are deferred to the subcommand that needs them, so `jaxdc --help` is instant.
-Bad arguments (argparse errors, unknown config keys) exit with code 2; bad input data
-(`InputDataError`) exits with code 1 and a message naming the file and the problem.
+Exit codes, each with one line on stderr and no traceback: 2 for bad arguments (argparse errors,
+unknown config keys, config values no run can use: `ConfigError`); 1 for bad input data
+(`InputDataError`, naming the file and the problem) and for a training run gone non-finite; 130 / 143
+when SIGINT / SIGTERM stopped a command (`train` and `poses` save their work first); 141 when the
+reader of the output went away (`jaxdc poses ... | head`).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 DEFAULT_CONFIG = "configs/synthetic.py"
@@ -54,6 +58,21 @@ _positive_int = _int_at_least(1)
 _non_negative_int = _int_at_least(0)
 
 
+def _check_output_folder(path: str, flag: str) -> None:
+    """ConfigError (exit 2) if `path`, to be made a folder, is an existing file: found before any work."""
+    from jaxdc.errors import ConfigError
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise ConfigError(f"{flag} {path}: is a file, not a folder (choose a folder to write into)")
+
+
+def _check_output_file(path: str | None, flag: str) -> None:
+    """ConfigError (exit 2) if `path`, to be written as a file, is an existing folder."""
+    from jaxdc.errors import ConfigError
+    if path is not None and os.path.isdir(path):
+        raise ConfigError(f"{flag} {path}: is a folder, not a file (name the file to write, e.g. {flag} "
+                          f"{os.path.join(path, 'poses_train.npz')})")
+
+
 # --- subcommands -------------------------------------------------------------------------------------
 
 def _synth_parser(sub) -> None:
@@ -71,6 +90,7 @@ def _synth_parser(sub) -> None:
 
 
 def _run_synth(args) -> int:
+    _check_output_folder(args.out, "--out")
     from jaxdc.data.synth import render_dataset
     root = render_dataset(args.out, scenes=args.scenes, frames=args.frames, height=args.height,
                           width=args.width, seed=args.seed, test_scenes=args.test_scenes)
@@ -92,6 +112,7 @@ def _poses_parser(sub) -> None:
 
 
 def _run_poses(args) -> int:
+    _check_output_file(args.out, "--out")
     config = _load_config(args)
     from jaxdc.poses.stage import run_pose_command
     return run_pose_command(config, data=args.data, split=args.split, out=args.out,
@@ -102,13 +123,20 @@ def _train_parser(sub) -> None:
     p = sub.add_parser("train", help="self-supervised training (jitted step, JSON metrics, checkpoints)")
     _add_config_args(p)
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in the workdir")
+    _add_allow_config_change(p)
     p.set_defaults(run=_run_train)
+
+
+def _add_allow_config_change(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--allow-config-change", action="store_true",
+                   help="resume although the fields that cannot change the result differ from the stored config "
+                        "(train.num_steps, log and checkpoint intervals, input-pipeline speed, eval settings)")
 
 
 def _run_train(args) -> int:
     config = _load_config(args)
     from jaxdc.train.loop import train
-    train(config, resume=args.resume)
+    train(config, resume=args.resume, allow_config_change=args.allow_config_change)
     return 0
 
 
@@ -125,6 +153,7 @@ def _eval_parser(sub) -> None:
 
 
 def _run_eval(args) -> int:
+    _check_output_folder(args.out, "--out")
     from jaxdc.eval.evaluate import run_eval_command
     return run_eval_command(checkpoints=args.checkpoint, data=args.data, protocol=args.protocol,
                             sparsity=args.sparsity, out=args.out)
@@ -134,13 +163,15 @@ def _ablate_parser(sub) -> None:
     p = sub.add_parser("ablate", help="train and evaluate the ablation and sparsity variants (Tables 3-6)")
     _add_config_args(p)
     p.add_argument("--out", default="runs/ablate", help="output folder")
+    _add_allow_config_change(p)
     p.set_defaults(run=_run_ablate)
 
 
 def _run_ablate(args) -> int:
+    _check_output_folder(args.out, "--out")
     config = _load_config(args)
     from jaxdc.eval.ablate import run_ablation
-    run_ablation(config, out=args.out)
+    run_ablation(config, out=args.out, allow_config_change=args.allow_config_change)
     return 0
 
 
@@ -155,6 +186,7 @@ def _complete_parser(sub) -> None:
 
 
 def _run_complete(args) -> int:
+    _check_output_folder(args.out, "--out")  # before the network runs
     from jaxdc.eval.complete import complete_command
     return complete_command(rgb=args.rgb, sparse=args.sparse, intrinsics=args.intrinsics,
                             checkpoint=args.checkpoint, out=args.out)
@@ -198,17 +230,32 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _exit_quietly_on_broken_pipe() -> int:
+    """The reader of stdout has gone (`| head`): nothing more can be shown, and Python's own flush at exit
+    must not fail again, so stdout is pointed at /dev/null. 141 = 128 + SIGPIPE, as a shell reports it."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    return 141
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    from jaxdc.config import ConfigError
-    from jaxdc.errors import InputDataError
+    from jaxdc.errors import ConfigError, InputDataError, Interrupted, TrainingDiverged
     try:
         return args.run(args)
     except ConfigError as e:
         parser.exit(2, f"jaxdc {args.command}: error: {e}\n")
     except InputDataError as e:
         parser.exit(1, f"jaxdc {args.command}: bad input: {e}\n")
+    except TrainingDiverged as e:
+        parser.exit(1, f"jaxdc {args.command}: stopped: {e}\n")
+    except Interrupted as e:
+        parser.exit(e.exit_code, f"jaxdc {args.command}: interrupted by {e}\n")
+    except KeyboardInterrupt:
+        parser.exit(130, f"jaxdc {args.command}: interrupted (Ctrl-C)\n")
+    except BrokenPipeError:
+        return _exit_quietly_on_broken_pipe()
 
 
 if __name__ == "__main__":

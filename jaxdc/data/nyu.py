@@ -95,6 +95,11 @@ class NyuDataset(SequenceFrames):
         """Path of frame i's .h5 file (what error messages about frame i name)."""
         return self._paths[i]
 
+    def source_files(self, i: int) -> tuple[str, ...]:
+        """The files a pose of frame i is computed from: its .h5 file (image and the depth sparse points are
+        drawn from)."""
+        return (self._paths[i],)
+
     def intrinsics(self, i: int) -> np.ndarray:
         """The protocol's K (the same for every frame): (3,3) float32."""
         del i

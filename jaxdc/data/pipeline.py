@@ -33,7 +33,7 @@ import numpy as np
 from jaxdc.data import augment as augmentation
 from jaxdc.data.config import DataConfig
 from jaxdc.data.readers import open_reader  # also this module's public name: callers use pipeline.open_reader
-from jaxdc.errors import InputDataError
+from jaxdc.errors import ConfigError, InputDataError
 
 
 class PoseLookup(Protocol):
@@ -86,6 +86,11 @@ class TrainSampleLoader:
         sample = {"rgb": frame["rgb"], "sparse": frame["sparse"], "gt": frame["gt"], "K": frame["K"],
                   "rgb_adj": rgb_adj, "pose": pose}
         height, width = self.data.height, self.data.width
+        if height > frame["rgb"].shape[0] or width > frame["rgb"].shape[1]:
+            # The zoom augmentation would upscale the image to cover the crop: refused, not invented.
+            raise ConfigError(f"data.height x data.width = {height}x{width}: larger than the "
+                              f"{frame['rgb'].shape[0]}x{frame['rgb'].shape[1]} training image "
+                              f"{self.reader.image_path(i)}")
         if self.data.augment:
             sample = augmentation.augment(sample, rng, height, width, self.data)
         else:
@@ -146,8 +151,9 @@ def iterate(dataset: grain.MapDataset, data: DataConfig, start_step: int = 0) ->
 def load_pose_table(data: DataConfig, reader):
     """The pose table of the training split (data.pose_table, else <root>/poses_<train_split>.npz).
 
-    Refused (InputDataError) if it was made for another frame list, or lacks a pair the reader needs:
-    better now than a KeyError hours into training.
+    Refused (InputDataError) if it was made for another frame list or for files that changed since (the
+    table's content digest: every training image and sparse file is read and hashed once here), if a T
+    is unusable, or if it lacks a pair the reader needs: better now than a KeyError hours into training.
     """
     path = data.pose_table or os.path.join(data.root, f"poses_{data.train_split}.npz")
     if not os.path.isfile(path):
@@ -156,7 +162,7 @@ def load_pose_table(data: DataConfig, reader):
 
     keys = [reader.frame_key(i) for i in range(len(reader))]
     variant = data.sparse_variant if data.dataset in ("synthetic", "void") else ""
-    table = PoseTable.load(path, expect_dataset=DatasetId.of(reader.root, data.train_split, keys, variant))
+    table = PoseTable.load(path, expect_dataset=DatasetId.of_reader(reader, data.train_split, variant))
     for i in range(len(reader)):
         for j in reader.adjacent_index(i):
             table.lookup(keys[i], keys[j])  # raises MissingPoseError (an InputDataError) naming the pair
@@ -205,8 +211,15 @@ class EvalBatches:
         i = min(k, self.num_images - 1)  # k past the end pads the last batch
         frame = self.reader.load(i)
         sample = {key: frame[key] for key in ("rgb", "sparse", "gt", "K")}
+        height, width = sample["rgb"].shape[:2]
         if self.data.eval_height and self.data.eval_width:
+            if self.data.eval_height > height or self.data.eval_width > width:
+                raise ConfigError(f"data.eval_height x data.eval_width = {self.data.eval_height}x{self.data.eval_width}: "
+                                  f"larger than the {height}x{width} test image {self.reader.image_path(i)}")
             sample = augmentation.centre_crop(sample, self.data.eval_height, self.data.eval_width)
+        if not np.any(sample["sparse"] > 0):
+            raise InputDataError(self.reader.image_path(i), f"test frame {self.frame_keys[i]!r} has no sparse depth "
+                                                            "point (inside the eval crop): nothing to complete from")
         sample["index"] = np.int32(k if k < self.num_images else -1)
         return {key: np.asarray(value, np.int32 if key == "index" else np.float32) for key, value in sample.items()}
 

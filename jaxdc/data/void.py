@@ -175,6 +175,10 @@ class VoidDataset(SequenceFrames):
         """Path of frame i's image file (what error messages about frame i name)."""
         return self._images[i]
 
+    def source_files(self, i: int) -> tuple[str, ...]:
+        """The files a pose of frame i is computed from: image, sparse depth and (if listed) validity map."""
+        return (self._images[i], self._sparse[i]) + ((self._validity[i],) if self._validity is not None else ())
+
     def intrinsics(self, i: int) -> np.ndarray:
         """K of frame i: (3,3) float32 (read once per K.txt)."""
         path = self._intrinsics[i]
@@ -191,17 +195,18 @@ class VoidDataset(SequenceFrames):
         del rng
         rgb = io.read_rgb(self._images[i])
         shape = rgb.shape[:2]
-        sparse = io.check_depth(io.read_depth(self._sparse[i]), self._sparse[i], shape)
-        if self._validity is not None:
-            validity = io.read_validity(self._validity[i])
-            _check_shape(validity, shape, self._validity[i])
+        sparse = io.read_depth(self._sparse[i])
+        validity = io.read_validity(self._validity[i]) if self._validity is not None else None
+        gt = io.read_depth(self._gt[i]) if self._gt is not None else None
+        _check_sizes({path: array.shape[:2] for path, array in ((self._images[i], rgb), (self._sparse[i], sparse),
+                      (self._validity[i] if validity is not None else None, validity),
+                      (self._gt[i] if gt is not None else None, gt)) if array is not None})
+        sparse = io.check_depth(sparse, self._sparse[i])
+        if validity is not None:
             sparse = sparse * validity  # a depth value the validity map rejects is not a measurement
         else:
             validity = (sparse > 0).astype(np.float32)
-        if self._gt is not None:
-            gt = io.check_depth(io.read_depth(self._gt[i]), self._gt[i], shape)
-        else:
-            gt = np.zeros(shape, np.float32)
+        gt = io.check_depth(gt, self._gt[i]) if gt is not None else np.zeros(shape, np.float32)
         pose_path = self._poses[i]
         return {
             "rgb": rgb,
@@ -223,6 +228,22 @@ def _stem(path: str) -> str:
     return os.path.splitext(os.path.basename(path))[0]
 
 
-def _check_shape(array: np.ndarray, shape: tuple[int, int], source: str) -> None:
-    if array.shape[:2] != tuple(shape):
-        raise InputDataError(source, f"has shape {array.shape[:2]}, expected {tuple(shape)} (the image's)")
+def _check_sizes(sizes: dict[str, tuple[int, int]]) -> None:
+    """InputDataError unless a frame's files (path -> (H, W), the image first) share one size.
+
+    The file whose size differs from all the others is blamed; with only an image and a sparse map, or
+    no majority, the image is named together with the file that disagrees with it.
+    """
+    counts = collections.Counter(sizes.values())
+    if len(counts) == 1:
+        return
+    (common, count), = counts.most_common(1)
+    odd = [path for path, size in sizes.items() if size != common]
+    if count > 1 and len(odd) == 1:
+        others = ", ".join(os.path.basename(os.path.dirname(p)) for p in sizes if p != odd[0])
+        raise InputDataError(odd[0], f"is {sizes[odd[0]][0]}x{sizes[odd[0]][1]} pixels, but the frame's other "
+                                     f"files ({others}) are {common[0]}x{common[1]}")
+    image, (height, width) = next(iter(sizes.items()))
+    other = next(path for path, size in sizes.items() if size != (height, width))
+    raise InputDataError(image, f"image is {height}x{width} pixels, but {other} is "
+                                f"{sizes[other][0]}x{sizes[other][1]} (a frame's files must match)")

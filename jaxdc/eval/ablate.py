@@ -12,7 +12,7 @@ Every variant is the given config with one change, the same seed and the same tr
   variants use their own folder's table; NYU variants share one (NYU draws its points per image).
 
 Each variant trains in `<out>/runs/<variant>` with resume on, so an interrupted study continues
-where it stopped. Output: `<out>/results.json` (both records) and `<out>/tables.md`.
+where it stopped; a variant folder made with another config is refused, as `jaxdc train --resume` does. Output: `<out>/results.json` (both records) and `<out>/tables.md`.
 """
 
 from __future__ import annotations
@@ -79,8 +79,11 @@ def _ensure_pose_table(config: Config) -> None:
                          workers=None, source=None, summary_only=False)
 
 
-def run_ablation(config: Config, out: str) -> dict:
-    """Trains every variant (module docstring), evaluates them and writes the tables; returns the record."""
+def run_ablation(config: Config, out: str, allow_config_change: bool = False) -> dict:
+    """Trains every variant (module docstring), evaluates them and writes the tables; returns the record.
+
+    A variant folder from an earlier study resumes only with the same config (`jaxdc.train.resume`;
+    allow_config_change lets the safe fields, e.g. train.num_steps, differ)."""
     from jaxdc.train.loop import train
 
     os.makedirs(out, exist_ok=True)
@@ -88,7 +91,7 @@ def run_ablation(config: Config, out: str) -> dict:
     for name, variant in configs.items():
         _ensure_pose_table(variant)
         print(f"[ablate] training {name}", flush=True)
-        train(variant, resume=True)
+        train(variant, resume=True, allow_config_change=allow_config_change)
 
     components = [name for name, _ in COMPONENT_VARIANTS]
     ablation = evaluate_networks(load_networks([configs[n].train.workdir for n in components]), config.data.root)

@@ -145,9 +145,11 @@ def evaluate_networks(networks: list[Network], data: str, protocol: str | None =
     protocol_ = get_protocol(protocol or first.eval.protocol)
     sparsities = tuple(sparsity or first.eval.sparsity)
     split = split or first.eval.split
+    # Every sparsity's files are opened before any is evaluated: a missing one fails in seconds, not
+    # after the others have run (and nothing is written then).
+    batches_of = {points: make_eval_batches(first, data, split, points) for points in sparsities}
     entries = []
-    for points in sparsities:
-        batches = make_eval_batches(first, data, split, points)
+    for points, batches in batches_of.items():
         for label, acc in evaluate_batches(batches, networks, protocol_).items():
             net = next((n for n in networks if label in (n.label, n.label + D0_SUFFIX)), None)
             entries.append({

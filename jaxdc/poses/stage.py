@@ -8,7 +8,8 @@ extracts each frame's SIFT features once and reuses them for all the pairs the f
 Resume: when the output table exists, its pairs are kept and only the missing ones are computed; it
 must have been made for the same dataset (DatasetId) with the same settings, else the command stops
 with an error rather than mixing two kinds of poses in one table. The partial table is saved every
-SAVE_EVERY_S seconds and on Ctrl-C, so an interrupted run loses at most that much work.
+SAVE_EVERY_S seconds and on SIGINT (Ctrl-C) or SIGTERM (`jaxdc.interrupts`: the command then exits 130
+or 143), so an interrupted run loses at most that much work.
 
 Source "dataset" builds the same table from the dataset's own camera-to-world poses (synthetic GT,
 VOID VIO): T_ij = inv(P_j) @ P_i. With source "sift_pnp" and a dataset that has poses, every valid pair
@@ -22,6 +23,7 @@ import dataclasses
 import functools
 import multiprocessing
 import os
+import signal
 import time
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
@@ -32,10 +34,11 @@ from tqdm import tqdm
 
 from jaxdc.data import readers
 from jaxdc.data.config import DataConfig
-from jaxdc.errors import InputDataError
+from jaxdc.errors import InputDataError, Interrupted
+from jaxdc.interrupts import StopRequests
 from jaxdc.poses import estimate
 from jaxdc.poses.config import PoseConfig
-from jaxdc.poses.table import DatasetId, PoseTable, PoseTableMismatch
+from jaxdc.poses.table import DatasetId, PoseTable, PoseTableMismatch, content_fingerprint
 
 if TYPE_CHECKING:
     from jaxdc.config import Config
@@ -149,6 +152,11 @@ class PairSolver:
         qc = {name: float("nan") for name in estimate.QC_FIELDS}
         qc.update(translation_m=float(np.linalg.norm(T[:3, 3])), rotation_deg=estimate.rotation_angle_deg(T[:3, :3]),
                   status="ok")
+        # The same plausibility limits as estimated poses, which a loaded table is checked against.
+        if qc["translation_m"] > self.pose_config.max_translation_m:
+            return estimate.failed("implausible_translation", qc)
+        if qc["rotation_deg"] > self.pose_config.max_rotation_deg:
+            return estimate.failed("implausible_rotation", qc)
         return estimate.PoseEstimate(T, True, qc)
 
 
@@ -162,6 +170,9 @@ _WORKER: PairSolver | None = None  # the PairSolver of a worker process
 
 def _init_worker(open_reader: Callable, source: str, pose_config: PoseConfig) -> None:
     global _WORKER
+    # Ctrl-C reaches the whole process group; the parent saves the table and ends the pool, so a worker
+    # ignores it rather than dying with a traceback of its own.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     cv2.setNumThreads(1)  # one process per core already; OpenCV threads would oversubscribe them
     _WORKER = PairSolver(open_reader(), source, pose_config)
 
@@ -195,7 +206,8 @@ def build_pose_table(open_reader: Callable, root: str, split: str, settings: dic
     source = settings["source"]
     reader = open_reader()
     keys = [reader.frame_key(i) for i in range(len(reader))]
-    dataset = DatasetId.of(root, split, keys, sparse_variant)
+    dataset = DatasetId.of(root, split, keys, sparse_variant,
+                           content_fingerprint([reader.source_files(i) for i in range(len(reader))]))
     existing = _resumable(out, dataset, settings)
     pairs = enumerate_pairs(reader)
     rows = {} if existing is None else {(i, j): existing.row(keys[i], keys[j]) for i, j in pairs
@@ -212,16 +224,19 @@ def build_pose_table(open_reader: Callable, root: str, split: str, settings: dic
     bar = tqdm(total=sum(len(js) for _, js in tasks), unit="pair", desc=f"poses {split}", disable=not progress)
     last_save = time.monotonic()
     try:
-        for (i, js), solved in zip(tasks, _run_tasks(open_reader, reader, source, pose_config, tasks, workers)):
-            rows.update({(i, j): row for j, row in zip(js, solved)})
-            bar.update(len(js))
-            if out is not None and time.monotonic() - last_save > SAVE_EVERY_S:
-                table_of_rows().save(out)
-                last_save = time.monotonic()
-    except KeyboardInterrupt:
-        if out is not None:
-            table_of_rows().save(out)
-        raise
+        with StopRequests() as stop:
+            for (i, js), solved in zip(tasks, _run_tasks(open_reader, reader, source, pose_config, tasks, workers)):
+                rows.update({(i, j): row for j, row in zip(js, solved)})
+                bar.update(len(js))
+                if stop.requested:
+                    saved = f"the {len(rows)} of {len(pairs)} pairs done are saved in {out}: rerun the same " \
+                            "command to compute the rest" if out is not None else "nothing saved (no output file)"
+                    if out is not None:
+                        table_of_rows().save(out)
+                    raise Interrupted(stop.signum, f"pose stage stopped; {saved}")
+                if out is not None and time.monotonic() - last_save > SAVE_EVERY_S:
+                    table_of_rows().save(out)
+                    last_save = time.monotonic()
     finally:
         bar.close()
     table = table_of_rows()

@@ -1,6 +1,6 @@
 """The pose table: relative poses T_ij of (frame, adjacent frame) pairs, as one versioned .npz file.
 
-File format (version 1), a NumPy .npz archive readable with `np.load(path, allow_pickle=False)`:
+File format (version 2), a NumPy .npz archive readable with `np.load(path, allow_pickle=False)`:
 
     header          0-d unicode string: JSON object (below)
     frame_keys      (P,) unicode   key of frame i, as the dataset reader names it ("<seq>/<ts>" for VOID)
@@ -10,11 +10,18 @@ File format (version 1), a NumPy .npz archive readable with `np.load(path, allow
     status          (P,) unicode   "ok" or why the pair failed (estimate.STATUSES)
     qc_<name>       (P,) float64   one array per QC field listed in the header (NaN = not reached)
 
-Header: {"format": "jaxdc-pose-table", "version": 1, "dataset": {"name", "split", "num_frames",
-"fingerprint", "sparse_variant"}, "settings": {...what produced the poses: source, adjacent offsets, PoseConfig...},
-"qc_fields": [...], "created": ISO time, "software": {"jaxdc", "opencv", "numpy"}}.
-The dataset fingerprint is the first 16 hex digits of the SHA-256 of the split's frame keys joined by
-newlines, so a table made for another dataset, split or frame list is refused, not silently joined.
+Header: {"format": "jaxdc-pose-table", "version": 2, "dataset": {"name", "split", "num_frames",
+"fingerprint", "sparse_variant", "content"}, "settings": {...what produced the poses: source, adjacent
+offsets, PoseConfig...}, "qc_fields": [...], "created": ISO time, "software": {"jaxdc", "opencv", "numpy"}}.
+The dataset `fingerprint` is the first 16 hex digits of the SHA-256 of the split's frame keys joined by
+newlines; `content` is the same over every frame's source files (the reader's `source_files`: image,
+sparse depth, validity map; NYU's .h5), each as its size and SHA-256. So a table made for another
+dataset, split or frame list, or for files that have changed since (a re-render into the same folder),
+is refused, not silently joined. Version 1 tables (no content digest) are refused: recompute them.
+
+Loading also checks T (`check_poses`): finite everywhere (the training pipeline uses the identity for
+an invalid pair, whatever is stored), and for every valid pair a proper rigid transform (orthonormal R with det +1, last row 0 0 0 1) inside the
+translation and rotation limits of the PoseConfig it was made with (the defaults for dataset poses).
 """
 
 from __future__ import annotations
@@ -24,14 +31,22 @@ import datetime
 import hashlib
 import json
 import os
+import zipfile
+import zlib
 from collections.abc import Iterable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
 from jaxdc.errors import InputDataError
 
 FORMAT_NAME = "jaxdc-pose-table"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+# |R^T R - I| and |det R - 1| allowed in a valid T. Dataset poses written with ~6 significant digits are
+# orthonormal to ~1e-4 (jaxdc.data.io.check_pose), and T_ij composes two of them; a scaled or sheared
+# matrix is far outside.
+ROTATION_TOLERANCE = 1e-3
+HASH_THREADS = 8  # files hashed at once (hashlib releases the GIL; reading is the cost)
 
 
 class PoseTableMismatch(InputDataError):
@@ -45,24 +60,54 @@ class MissingPoseError(InputDataError, KeyError):
         return f"{self.source}: {self.problem}"
 
 
+def _file_sha256(path: str) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def content_fingerprint(files_per_frame: Sequence[Sequence[str]]) -> str:
+    """First 16 hex digits of a SHA-256 over every frame's files, in order, each as (size, SHA-256)."""
+    paths = [path for files in files_per_frame for path in files]
+    with ThreadPoolExecutor(HASH_THREADS) as pool:
+        hashes = dict(zip(paths, pool.map(_file_sha256, paths)))
+    digest = hashlib.sha256()
+    for k, files in enumerate(files_per_frame):
+        digest.update(f"frame {k}\n".encode())
+        for path in files:
+            digest.update(f"{os.path.getsize(path)} {hashes[path]}\n".encode())
+    return digest.hexdigest()[:16]
+
+
 @dataclasses.dataclass(frozen=True)
 class DatasetId:
     """Which frames a table was made for: root folder name, split, frame count, fingerprint of the frame keys,
-    and the sparse-depth variant read (`data.sparse_variant`; "" = the plain lists), since the poses
-    depend on the sparse depth and one synthetic root holds several variants."""
+    the sparse-depth variant read (`data.sparse_variant`; "" = the plain lists), since the poses depend on
+    the sparse depth and one synthetic root holds several variants, and the digest of the frames' files."""
 
     name: str
     split: str
     num_frames: int
     fingerprint: str
     sparse_variant: str = ""
+    content: str = ""
 
     @classmethod
-    def of(cls, root: str | os.PathLike, split: str, frame_keys: Sequence[str], sparse_variant: str = "") -> DatasetId:
+    def of(cls, root: str | os.PathLike, split: str, frame_keys: Sequence[str], sparse_variant: str = "",
+           content: str = "") -> DatasetId:
         digest = hashlib.sha256("\n".join(frame_keys).encode("utf-8")).hexdigest()[:16]
         name = os.path.basename(os.path.normpath(os.path.abspath(os.fspath(root))))
         return cls(name=name, split=split, num_frames=len(frame_keys), fingerprint=digest,
-                   sparse_variant=sparse_variant)
+                   sparse_variant=sparse_variant, content=content)
+
+    @classmethod
+    def of_reader(cls, reader, split: str, sparse_variant: str = "") -> DatasetId:
+        """The id of a dataset reader's frames (len, frame_key, source_files, root), content digest included."""
+        frames = range(len(reader))
+        return cls.of(reader.root, split, [reader.frame_key(i) for i in frames], sparse_variant,
+                      content_fingerprint([reader.source_files(i) for i in frames]))
 
     def differences(self, other: DatasetId) -> list[str]:
         """Human-readable 'field: mine vs other' lines for the fields that differ."""
@@ -167,14 +212,25 @@ class PoseTable:
     def load(cls, path: str | os.PathLike, expect_dataset: DatasetId | None = None) -> PoseTable:
         """Reads a table; PoseTableMismatch if its format version or (when given) its dataset differs."""
         path = os.fspath(path)
+        if os.path.isdir(path):
+            raise InputDataError(path, "is a folder, not a pose table file")
         if not os.path.isfile(path):
             raise InputDataError(path, "no such pose table (make one with `jaxdc poses`)")
+        if not zipfile.is_zipfile(path):
+            raise InputDataError(path, "not a pose table: not a NumPy .npz archive (no zip structure; truncated, "
+                                       "or another kind of file)")
         try:
             with np.load(path, allow_pickle=False) as archive:
+                if "header" not in archive.files:
+                    raise InputDataError(path, f"not a jaxdc pose table (a .npz of {sorted(archive.files)[:5]}, "
+                                               "without a header)")
                 arrays = {name: archive[name] for name in archive.files}
             header = json.loads(str(arrays["header"]))
-        except (OSError, ValueError, KeyError) as e:
-            raise InputDataError(path, f"not a readable jaxdc pose table ({type(e).__name__}: {e})") from None
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error) as e:
+            raise InputDataError(path, f"damaged pose table, cannot read it ({type(e).__name__}: {e}): recompute it "
+                                       "with `jaxdc poses`") from None
+        if not isinstance(header, dict):
+            raise InputDataError(path, "not a jaxdc pose table (its header is not a JSON object)")
         if header.get("format") != FORMAT_NAME:
             raise InputDataError(path, f"not a jaxdc pose table (format {header.get('format')!r})")
         if header.get("version") != FORMAT_VERSION:
@@ -188,10 +244,14 @@ class PoseTable:
                         path=path, created=header.get("created"), software=header.get("software"))
         except (KeyError, TypeError) as e:
             raise InputDataError(path, f"pose table lacks a field ({type(e).__name__}: {e})") from None
+        check_poses(table)
         if expect_dataset is not None and dataset != expect_dataset:
-            raise PoseTableMismatch(path, "pose table made for another dataset: "
-                                          + "; ".join(dataset.differences(expect_dataset))
-                                          + " (table vs expected): recompute it with `jaxdc poses`")
+            changed = "content" in [f.name for f in dataclasses.fields(dataset)
+                                    if getattr(dataset, f.name) != getattr(expect_dataset, f.name)]
+            raise PoseTableMismatch(path, ("pose table made for other files (the dataset changed since): "
+                                           if changed else "pose table made for another dataset: ")
+                                    + "; ".join(dataset.differences(expect_dataset))
+                                    + " (table vs expected): recompute it with `jaxdc poses`")
         return table
 
     def summary(self) -> dict:
@@ -218,3 +278,42 @@ class PoseTable:
         lines += [f"  {name:<30} {v['p10']:>10.4g} {v['median']:>10.4g} {v['p90']:>10.4g} {v['max']:>10.4g}"
                   for name, v in s["qc_of_valid_pairs"].items()]
         return "\n".join(lines)
+
+
+def pose_limits(settings: Mapping) -> tuple[float, float]:
+    """(max translation m, max rotation deg) a valid pair of a table made with `settings` lies within."""
+    from jaxdc.poses.config import PoseConfig
+
+    limits = settings.get("pose_config") or {}
+    default = PoseConfig()
+    return (float(limits.get("max_translation_m", default.max_translation_m)),
+            float(limits.get("max_rotation_deg", default.max_rotation_deg)))
+
+
+def check_poses(table: PoseTable) -> None:
+    """InputDataError naming the first bad pair unless every T is usable (module docstring)."""
+    where = table.path or "pose table"
+    max_translation, max_rotation = pose_limits(table.settings)
+
+    def refuse(rows: np.ndarray, problem) -> None:
+        """Raises for the first of `rows`; problem: text, or a function of the row giving it."""
+        if len(rows):
+            r = int(rows[0])
+            text = problem(r) if callable(problem) else problem
+            raise InputDataError(where, f"pair {table.frame_keys[r]!r} -> {table.adjacent_keys[r]!r} (row {r}, "
+                                        f"{len(rows)} such rows) {text}: recompute the table with `jaxdc poses`")
+
+    T = table.T
+    refuse(np.flatnonzero(~np.isfinite(T).all(axis=(1, 2))), "has a non-finite T")
+    R, t = T[:, :3, :3], T[:, :3, 3]
+    orthonormal = np.abs(np.einsum("pji,pjk->pik", R, R) - np.eye(3)).max(axis=(1, 2)) <= ROTATION_TOLERANCE
+    proper = orthonormal & (np.abs(np.linalg.det(R) - 1.0) <= ROTATION_TOLERANCE)
+    rigid = proper & (np.abs(T[:, 3] - (0, 0, 0, 1)) <= 1e-9).all(axis=1)
+    refuse(np.flatnonzero(table.valid & ~rigid),
+           "has a T that is not a rigid transform (R orthonormal with det +1, last row 0 0 0 1)")
+    translation = np.linalg.norm(t, axis=1)
+    refuse(np.flatnonzero(table.valid & (translation > max_translation)),
+           lambda r: f"moves {translation[r]:.4g} m, beyond the table's limit of {max_translation:g} m")
+    angle = np.degrees(np.arccos(np.clip((np.trace(R, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)))
+    refuse(np.flatnonzero(table.valid & (angle > max_rotation)),
+           lambda r: f"turns {angle[r]:.4g} deg, beyond the table's limit of {max_rotation:g} deg")

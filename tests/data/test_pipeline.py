@@ -140,7 +140,7 @@ def test_real_pose_table_is_joined_and_checked(void_root):
     fake = FakePoses(reader)
     pairs = sorted({(reader.frame_key(i), reader.frame_key(j)) for i in range(len(reader))
                     for j in reader.adjacent_index(i)})
-    dataset = DatasetId.of(void_root, "train", [reader.frame_key(i) for i in range(len(reader))])
+    dataset = DatasetId.of_reader(reader, "train")
     rows = [(a, b, *fake.lookup(a, b), {"status": "ok"}) for a, b in pairs]
     PoseTable.from_rows(dataset, {}, [], rows[1:]).save(config.data.pose_table)
     with pytest.raises(InputDataError, match="no pose for frame"):

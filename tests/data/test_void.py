@@ -143,14 +143,30 @@ def test_bad_files_are_reported_at_load(tmp_path, write_void_release):
     dataset = VoidDataset(root, "train", (-1, 1))
     with pytest.raises(InputDataError, match=f"{ts}.png: file not found"):
         dataset.load(1)
-    with pytest.raises(InputDataError, match="ground_truth.*has shape \\(5, 8\\), expected \\(6, 8\\)"):
+    with pytest.raises(InputDataError, match="ground_truth/[^:]*: is 5x8 pixels, but the frame's other files "
+                                             r"\(image, sparse_depth, validity_map\) are 6x8"):
         dataset.load(2)
-    with pytest.raises(InputDataError, match="sparse_depth.*has shape \\(6, 7\\), expected \\(6, 8\\)"):
+    with pytest.raises(InputDataError, match="sparse_depth/[^:]*: is 6x7 pixels"):
         dataset.load(3)
-    with pytest.raises(InputDataError, match="validity_map.*has shape \\(7, 8\\), expected \\(6, 8\\)"):
+    with pytest.raises(InputDataError, match="validity_map/[^:]*: is 7x8 pixels"):
         dataset.load(4)
     with pytest.raises(InputDataError, match="seqB.K.txt: last row of K"):
         dataset.load(6)
+
+
+def test_a_wrongly_sized_image_is_blamed_not_its_sparse_file(tmp_path, write_void_release):
+    root, frames = write_void_release(tmp_path)
+    seq, ts = frames[0]["key"].split("/")
+    cv2.imwrite(os.path.join(root, "data", seq, "image", ts + ".png"), np.zeros((5, 8, 3), np.uint8))
+    with pytest.raises(InputDataError, match=f"image/{ts}.png: is 5x8 pixels, but the frame's other files "
+                                             r"\(sparse_depth, validity_map, ground_truth\) are 6x8"):
+        VoidDataset(root, "train", (-1, 1)).load(0)
+    os.remove(os.path.join(root, "train_validity_map.txt"))
+    os.remove(os.path.join(root, "train_ground_truth.txt"))
+    # one image against one sparse map: no majority, so both are named
+    with pytest.raises(InputDataError, match=f"image/{ts}.png: image is 5x8 pixels, but .*sparse_depth/{ts}.png is "
+                                             "6x8"):
+        VoidDataset(root, "train", (-1, 1)).load(0)
 
 
 def test_reads_the_synthetic_dataset(tmp_path):

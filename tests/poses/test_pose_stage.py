@@ -35,6 +35,9 @@ class TinyReader:
     def adjacent_index(self, i: int) -> tuple[int, ...]:
         return tuple(i + o if 0 <= i + o < FRAMES else i - o for o in OFFSETS)
 
+    def source_files(self, i: int) -> tuple[str, ...]:
+        return ()  # rendered in memory: no files for the content digest
+
     def load(self, i: int) -> dict:
         return {"rgb": self.sequence.rgb[i], "sparse": self.sparse[i], "K": self.sequence.K.astype(np.float32),
                 "cam_to_world": self.sequence.cam_to_world[i]}
@@ -152,7 +155,7 @@ def test_poses_command_end_to_end(tmp_path, capsys):
     root = render_dataset(tmp_path / "synth", scenes=1, frames=4, height=HEIGHT, width=WIDTH, seed=0, test_scenes=0)
     assert main(["poses", "--data", root, "--split", "train", "--workers", "1"]) == 0
     void = VoidDataset(root, "train", adjacent_offsets=OFFSETS)
-    expected = DatasetId.of(root, "train", [void.frame_key(i) for i in range(len(void))])
+    expected = DatasetId.of_reader(void, "train")
     table = PoseTable.load(f"{root}/poses_train.npz", expect_dataset=expected)
     assert len(table) == len(stage.enumerate_pairs(void)) and table.valid.mean() >= 0.75
     assert table.settings["adjacent_offsets"] == list(OFFSETS)  # configs/synthetic.py's adjacency

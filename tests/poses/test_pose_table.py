@@ -90,10 +90,10 @@ def test_unreadable_files_are_input_errors(tmp_path):
     with pytest.raises(InputDataError, match="no such pose table"):
         PoseTable.load(tmp_path / "missing.npz")
     np.savez(tmp_path / "other.npz", x=np.zeros(3))
-    with pytest.raises(InputDataError, match="not a readable jaxdc pose table"):
+    with pytest.raises(InputDataError, match=r"not a jaxdc pose table \(a .npz of \['x'\], without a header\)"):
         PoseTable.load(tmp_path / "other.npz")
     (tmp_path / "garbage.npz").write_bytes(b"not a zip")
-    with pytest.raises(InputDataError, match="not a readable"):
+    with pytest.raises(InputDataError, match="not a NumPy .npz archive"):
         PoseTable.load(tmp_path / "garbage.npz")
 
 
