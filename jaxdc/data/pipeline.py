@@ -212,11 +212,12 @@ class EvalBatches:
         frame = self.reader.load(i)
         sample = {key: frame[key] for key in ("rgb", "sparse", "gt", "K")}
         height, width = sample["rgb"].shape[:2]
-        if self.data.eval_height and self.data.eval_width:
-            if self.data.eval_height > height or self.data.eval_width > width:
-                raise ConfigError(f"data.eval_height x data.eval_width = {self.data.eval_height}x{self.data.eval_width}: "
-                                  f"larger than the {height}x{width} test image {self.reader.image_path(i)}")
-            sample = augmentation.centre_crop(sample, self.data.eval_height, self.data.eval_width)
+        crop_height, crop_width = self.data.eval_height, self.data.eval_width
+        if crop_height and crop_width:
+            if crop_height > height or crop_width > width:
+                raise ConfigError(f"data.eval_height x data.eval_width = {crop_height}x{crop_width}: larger than the "
+                                  f"{height}x{width} test image {self.reader.image_path(i)}")
+            sample = augmentation.centre_crop(sample, crop_height, crop_width)
         if not np.any(sample["sparse"] > 0):
             raise InputDataError(self.reader.image_path(i), f"test frame {self.frame_keys[i]!r} has no sparse depth "
                                                             "point (inside the eval crop): nothing to complete from")

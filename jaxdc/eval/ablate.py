@@ -12,7 +12,8 @@ Every variant is the given config with one change, the same seed and the same tr
   variants use their own folder's table; NYU variants share one (NYU draws its points per image).
 
 Each variant trains in `<out>/runs/<variant>` with resume on, so an interrupted study continues
-where it stopped; a variant folder made with another config is refused, as `jaxdc train --resume` does. Output: `<out>/results.json` (both records) and `<out>/tables.md`.
+where it stopped; a variant folder made with another config is refused, as `jaxdc train --resume`
+does. Output: `<out>/results.json` (both records) and `<out>/tables.md`.
 """
 
 from __future__ import annotations

@@ -20,8 +20,9 @@ dataset, split or frame list, or for files that have changed since (a re-render 
 is refused, not silently joined. Version 1 tables (no content digest) are refused: recompute them.
 
 Loading also checks T (`check_poses`): finite everywhere (the training pipeline uses the identity for
-an invalid pair, whatever is stored), and for every valid pair a proper rigid transform (orthonormal R with det +1, last row 0 0 0 1) inside the
-translation and rotation limits of the PoseConfig it was made with (the defaults for dataset poses).
+an invalid pair, whatever is stored), and for every valid pair a proper rigid transform (orthonormal R
+with det +1, last row 0 0 0 1) inside the translation and rotation limits of the PoseConfig it was
+made with (the defaults for dataset poses).
 """
 
 from __future__ import annotations
@@ -300,8 +301,9 @@ def check_poses(table: PoseTable) -> None:
         if len(rows):
             r = int(rows[0])
             text = problem(r) if callable(problem) else problem
-            raise InputDataError(where, f"pair {table.frame_keys[r]!r} -> {table.adjacent_keys[r]!r} (row {r}, "
-                                        f"{len(rows)} such rows) {text}: recompute the table with `jaxdc poses`")
+            pair = f"{str(table.frame_keys[r])!r} -> {str(table.adjacent_keys[r])!r}"
+            raise InputDataError(where, f"pair {pair} (row {r}, {len(rows)} such rows) {text}: recompute the table "
+                                        "with `jaxdc poses`")
 
     T = table.T
     refuse(np.flatnonzero(~np.isfinite(T).all(axis=(1, 2))), "has a non-finite T")
