@@ -243,7 +243,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from jaxdc.errors import ConfigError, InputDataError, Interrupted, TrainingDiverged
     try:
-        return args.run(args)
+        code = args.run(args)
+        sys.stdout.flush()  # here, not at interpreter exit, so that a closed pipe is caught below
+        return code
     except ConfigError as e:
         parser.exit(2, f"jaxdc {args.command}: error: {e}\n")
     except InputDataError as e:
