@@ -308,3 +308,12 @@ def test_a_dataset_without_any_sparse_point_is_refused(dataset_root, tmp_path):
     run_pose_command(config, data=root, split="train", out=None, workers=1, source="dataset", summary_only=False)
     with pytest.raises(InputDataError, match="holds no sparse depth point"):
         loop.train(config)
+
+
+def test_ablate_refuses_a_stale_variant_folder(finished_run, dataset_root, tmp_path):
+    from jaxdc.eval.ablate import run_ablation
+
+    out = tmp_path / "study"
+    shutil.copytree(finished_run, out / "runs" / "no_attention")  # a folder left by another study
+    with pytest.raises(ConfigError, match=r"model.attention \(True -> False\)"):
+        run_ablation(tiny_config(dataset_root, "unused"), str(out))
