@@ -317,3 +317,19 @@ def test_ablate_refuses_a_stale_variant_folder(finished_run, dataset_root, tmp_p
     shutil.copytree(finished_run, out / "runs" / "no_attention")  # a folder left by another study
     with pytest.raises(ConfigError, match=r"model.attention \(True -> False\)"):
         run_ablation(tiny_config(dataset_root, "unused"), str(out))
+
+
+def test_a_run_that_failed_before_its_first_checkpoint_leaves_a_usable_workdir(dataset_root, tmp_path, monkeypatch):
+    workdir = str(tmp_path / "run")
+
+    def fails(batch):
+        raise InputDataError("batch", "unreadable")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(loop, "step_inputs", fails)
+        with pytest.raises(InputDataError, match="unreadable"):
+            loop.train(tiny_config(dataset_root, workdir))
+    assert loop.train(tiny_config(dataset_root, workdir))["steps"] == 4  # fresh, and the lock was released
+    with pytest.raises(ConfigError, match=r"already holds checkpoints of a run \(newest: step 4\): continue it with "
+                                          "--resume"):
+        loop.train(tiny_config(dataset_root, workdir))
