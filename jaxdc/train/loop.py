@@ -123,10 +123,11 @@ def _prepare_workdir(checkpointer: Checkpointer, config: Config, resume: bool, a
 
 
 def _check_has_sparse_points(batch: dict, step: int, config: Config) -> None:
+    """InputDataError for a batch without one sparse point: the sparse loss would be 0, silently."""
     if not np.any(np.asarray(batch["sparse"]) > 0):
         frames = np.asarray(batch["index"]).tolist()
         raise InputDataError(config.data.root, f"the training batch of step {step} (frame indices {frames}) holds "
-                                               "no sparse depth point: the sparse-depth files of this dataset "
+                                               "no sparse depth point: the sparse-depth files of these frames "
                                                f"(data.sparse_variant={config.data.sparse_variant!r}) are empty")
 
 

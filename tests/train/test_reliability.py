@@ -333,3 +333,17 @@ def test_a_run_that_failed_before_its_first_checkpoint_leaves_a_usable_workdir(d
     with pytest.raises(ConfigError, match=r"already holds checkpoints of a run \(newest: step 4\): continue it with "
                                           "--resume"):
         loop.train(tiny_config(dataset_root, workdir))
+
+
+def test_a_training_crop_larger_than_the_images_is_refused(dataset_root, tmp_path):
+    import dataclasses
+
+    from jaxdc.data.pipeline import make_train_iterator
+
+    config = tiny_config(dataset_root, str(tmp_path / "run"))
+    too_tall = dataclasses.replace(config, data=dataclasses.replace(config.data, height=48))
+    with pytest.raises(ConfigError, match=r"data.height x data.width = 48x32: larger than the 40x40 training image "
+                                          r".*image/\d+.png"):
+        next(make_train_iterator(too_tall))
+    fits = dataclasses.replace(config, data=dataclasses.replace(config.data, height=40, width=40))
+    assert next(make_train_iterator(fits))["rgb"].shape[1:3] == (40, 40)  # negative control: the full frame
