@@ -17,7 +17,7 @@ Integrity: only a state whose parameters and optimiser state are all finite is s
 the same orbax step, so the step is complete only with its digest. A restore recomputes the digest of
 what it read and checks that it is finite; a step that cannot be read or fails either check is
 damaged. `Checkpointer.restore` then falls back to the newest good step, with a message, and moves the
-damaged one to damaged_checkpoints/ (so that the run's next save at that step and the rotation of
+newer damaged ones to damaged_checkpoints/ (so that the run's next save at that step and the rotation of
 `max_to_keep` only ever count good checkpoints). `load_model` falls back the same way without
 moving anything, unless one step folder was asked for.
 
@@ -155,21 +155,22 @@ class Checkpointer:
         steps = [step] if step is not None else sorted(self.manager.all_steps(), reverse=True)
         if not steps:
             raise InputDataError(self.directory, "no checkpoint to restore")
-        problems = []
+        damaged = {}
         for candidate in steps:
             try:
                 restored = self._restore_verified(template, iterator, candidate)
             except Exception as error:  # noqa: BLE001 - any failure to read a step makes it damaged
-                problems.append(f"step {candidate}: {_reason(error)}")
-                if step is None:
-                    moved = self._set_aside(candidate)
-                    print(f"checkpoint step {candidate} is damaged ({_reason(error)}); moved to {moved}",
-                          file=sys.stderr)
+                damaged[candidate] = _reason(error)
                 continue
-            if problems:
+            # Set aside only once a good step is found: when none reads (e.g. another jaxdc version's
+            # layout), the folder stays as it was.
+            for bad, reason in damaged.items():
+                print(f"checkpoint step {bad} is damaged ({reason}); moved to {self._set_aside(bad)}", file=sys.stderr)
+            if damaged:
                 print(f"resuming from step {candidate}, the newest good checkpoint", file=sys.stderr)
             return restored
-        raise InputDataError(self.directory, "no usable checkpoint: " + "; ".join(problems))
+        raise InputDataError(self.directory, "no usable checkpoint: "
+                             + "; ".join(f"step {bad}: {reason}" for bad, reason in damaged.items()))
 
     def _restore_verified(self, template: TrainState, iterator, step: int) -> TrainState:
         restored = self.manager.restore(step, args=ocp.args.Composite(

@@ -173,6 +173,7 @@ def test_a_resume_with_no_good_checkpoint_is_one_clear_error(finished_run, datas
         tamper_digest(workdir, step)
     with pytest.raises(InputDataError, match="no usable checkpoint: step 4: .*; step 2: "):
         loop.train(tiny_config(dataset_root, workdir), resume=True)
+    assert not os.path.exists(os.path.join(workdir, DAMAGED))  # with no good step to go to, nothing is moved
 
 
 def test_a_non_finite_state_is_never_saved(finished_run, dataset_root, tmp_path):
