@@ -1,9 +1,17 @@
-"""VOID (500 VIO points) with the paper's settings (batch 12, Adam 1e-4 halved every 15 epochs, 60 epochs)."""
+"""VOID (500 VIO points) with the paper's settings (batch 12, Adam 1e-4 halved every 15 epochs, 60 epochs).
+
+Run: `jaxdc poses --data data/void_release/void_500 --split train`, then `jaxdc train --config configs/void.py`
+(`--set data.root=...` for another location), then `jaxdc eval --checkpoint runs/void --data data/void_release/void_500`.
+Run time on 2 CPU cores: not practical. The whole train step of this network runs at 0.16 images/s
+at batch 1 with `model.remat` already at NYU's 228x304 (benchmarks/results/train_step.md), and VOID's
+frames are 480x640, so 60 epochs take months; the config is meant for a GPU, where it has not yet been
+measured. Expected result: not yet measured.
+"""
 
 from jaxdc.config import Config
 from jaxdc.data.config import DataConfig
 from jaxdc.eval.config import EvalConfig
-from jaxdc.losses import LossConfig
+from jaxdc.losses.config import LossConfig
 from jaxdc.model.config import ModelConfig
 from jaxdc.train.config import TrainConfig
 
@@ -11,6 +19,7 @@ from jaxdc.train.config import TrainConfig
 def get_config() -> Config:
     return Config(
         name="void",
+        paper_recipe=True,  # the published settings: diagnostics that replace the method are refused
         # Adjacent frames t-10 and t+10 within a sequence, as in KBNet.
         data=DataConfig(dataset="void", root="data/void_release/void_500", height=480, width=640,
                         num_sparse=500, adjacent_offsets=(-10, 10)),

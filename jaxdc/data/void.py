@@ -1,6 +1,7 @@
 """Reader for the VOID release layout (and the synthetic data written in the same layout).
 
-Layout of one density root (e.g. `void_release/void_500`, or a `jaxdc synth` output folder):
+Layout of one density root (e.g. `void_release/void_500`, or a `jaxdc synth` output folder; the names
+are `jaxdc.data.void_layout`'s):
 
     <root>/data/<seq>/{image,sparse_depth,validity_map,ground_truth}/<ts>.png
     <root>/data/<seq>/absolute_pose/<ts>.txt      camera-to-world (optional)
@@ -19,6 +20,10 @@ Sparse variants (synthetic data, see `jaxdc.data.synth`): `sparse_variant="unifo
 lists `<split>_sparse_depth_uniform_200.txt` and `<split>_validity_map_uniform_200.txt`; None reads the
 plain `<split>_sparse_depth.txt` / `<split>_validity_map.txt`.
 
+Validation split (`val_scenes` = V > 0): the last V sequences of the train list (in order of first appearance)
+form split "val", read from the train list files; split "train" then leaves them out. Whole sequences are
+held out, so no validation frame is an adjacent frame of a training one. Split "test" is unaffected.
+
 Adjacency: frames of one sequence (same `<seq>` folder) in list order; frame j = i + offset, clipped
 to the sequence. Where clipping would give the frame itself (the first frame with a negative offset,
 the last with a positive one) the opposite offset is used instead, so an adjacent frame always differs
@@ -34,6 +39,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from jaxdc.data import io
+from jaxdc.data import void_layout as layout
 from jaxdc.errors import InputDataError
 
 
@@ -64,6 +70,25 @@ def adjacent_table(sequence_of: Sequence[str], offsets: Sequence[int], source: s
                     other = min(max(position - offset, 0), count - 1)
                 table[index, k] = frames[other]
     return table
+
+
+def validation_sequences(sequences: Sequence[str], val_scenes: int, source: str) -> set[str]:
+    """The held-out sequences of a train list: the last `val_scenes` distinct names of `sequences` (in order of
+    first appearance). Raises InputDataError naming `source` unless 0 < val_scenes < number of sequences."""
+    names = list(dict.fromkeys(sequences))
+    if not 0 < val_scenes < len(names):
+        raise InputDataError(source, f"cannot hold out data.val_scenes={val_scenes} of its {len(names)} sequences "
+                                     "for validation (needs 1 .. sequences - 1; train keeps the rest)")
+    return set(names[-val_scenes:])
+
+
+def split_source(split: str, val_scenes: int, source: str) -> str:
+    """The split whose files hold `split`: "val" is held out of "train" (InputDataError when val_scenes is 0)."""
+    if split != "val":
+        return split
+    if val_scenes < 1:
+        raise InputDataError(source, "no validation split: set data.val_scenes (sequences held out of train)")
+    return "train"
 
 
 class SequenceFrames:
@@ -97,23 +122,27 @@ class VoidDataset(SequenceFrames):
     """
 
     def __init__(self, root: str | os.PathLike, split: str, adjacent_offsets: Sequence[int] = (-10, 10),
-                 sparse_variant: str | None = None):
+                 sparse_variant: str | None = None, val_scenes: int = 0):
         self.root = os.path.abspath(os.fspath(root))
         self.split = split
         self.adjacent_offsets = tuple(int(o) for o in adjacent_offsets)
         self.sparse_variant = sparse_variant
         if not os.path.isdir(self.root):
             raise InputDataError(self.root, "dataset root not found")
-        suffix = f"_{sparse_variant}" if sparse_variant else ""
+        variant = sparse_variant or None
+        self._list_split = split_source(split, val_scenes, self.root)
         self._list_files: dict[str, str] = {}  # role -> list file actually read
-        self._images = self._read_list("image", "image", required=True)
-        self._sparse = self._read_list("sparse_depth", f"sparse_depth{suffix}", required=True)
-        self._intrinsics = self._read_list("intrinsics", "intrinsics", required=True)
-        self._validity = self._read_list("validity_map", f"validity_map{suffix}", required=False)
-        self._gt = self._read_list("ground_truth", "ground_truth", required=False)
-        self._poses = self._read_list("absolute_pose", "absolute_pose", required=False)
+        self._images = self._read_list(layout.IMAGE, required=True)
+        self._sparse = self._read_list(layout.SPARSE_DEPTH, required=True, variant=variant)
+        self._intrinsics = self._read_list(layout.INTRINSICS, required=True)
+        self._validity = self._read_list(layout.VALIDITY_MAP, required=False, variant=variant)
+        self._gt = self._read_list(layout.GROUND_TRUTH, required=False)
+        self._poses = self._read_list(layout.ABSOLUTE_POSE, required=False)
         self._check_parallel()
-        image_list = self._list_files["image"]
+        image_list = self._list_files[layout.IMAGE]
+        if self._list_split == "train" and (split == "val" or val_scenes > 0):
+            self._hold_out(validation_sequences([os.path.basename(_sequence_dir(p)) for p in self._images],
+                                                val_scenes, image_list), keep=split == "val")
         sequence_dirs = [_sequence_dir(p) for p in self._images]
         sequences = [os.path.basename(d) for d in sequence_dirs]
         self._keys = [f"{seq}/{_stem(p)}" for seq, p in zip(sequences, self._images)]
@@ -121,17 +150,18 @@ class VoidDataset(SequenceFrames):
         if duplicates:
             raise InputDataError(image_list, f"frame {duplicates[0]!r} is listed more than once")
         if self._poses is None:
-            has_poses = {d: os.path.isdir(os.path.join(d, "absolute_pose")) for d in set(sequence_dirs)}
-            self._poses = [os.path.join(d, "absolute_pose", _stem(p) + ".txt") if has_poses[d] else None
+            has_poses = {d: os.path.isdir(os.path.join(d, layout.ABSOLUTE_POSE)) for d in set(sequence_dirs)}
+            self._poses = [os.path.join(d, layout.ABSOLUTE_POSE, _stem(p) + ".txt") if has_poses[d] else None
                            for d, p in zip(sequence_dirs, self._images)]
         self._adjacent = adjacent_table(sequences, self.adjacent_offsets, image_list)
         self._K_cache: dict[str, np.ndarray] = {}
 
     # -- list files ---------------------------------------------------------------------------------------
 
-    def _read_list(self, role: str, kind: str, required: bool) -> list[str] | None:
-        """Entries of `<root>/<split>_<kind>.txt` as paths, or None if the optional list is absent."""
-        path = os.path.join(self.root, f"{self.split}_{kind}.txt")
+    def _read_list(self, role: str, required: bool, variant: str | None = None) -> list[str] | None:
+        """Entries of the list `<root>/<split>_<role>[_<variant>].txt` as paths (the train lists for split
+        "val"), or None if the optional list is absent."""
+        path = os.path.join(self.root, layout.list_file_name(self._list_split, role, variant))
         if not os.path.isfile(path):
             if required:
                 raise InputDataError(path, "list file not found (expected the VOID layout: "
@@ -153,21 +183,29 @@ class VoidDataset(SequenceFrames):
     def _check_parallel(self) -> None:
         """Every list has one entry per image, naming the same timestamp (K.txt excepted)."""
         count = len(self._images)
-        for role, paths in (("sparse_depth", self._sparse), ("intrinsics", self._intrinsics),
-                            ("validity_map", self._validity), ("ground_truth", self._gt),
-                            ("absolute_pose", self._poses)):
+        for role, paths in ((layout.SPARSE_DEPTH, self._sparse), (layout.INTRINSICS, self._intrinsics),
+                            (layout.VALIDITY_MAP, self._validity), (layout.GROUND_TRUTH, self._gt),
+                            (layout.ABSOLUTE_POSE, self._poses)):
             if paths is None:
                 continue
             list_path = self._list_files[role]
             if len(paths) != count:
-                raise InputDataError(list_path, f"has {len(paths)} entries but {self._list_files['image']} "
+                raise InputDataError(list_path, f"has {len(paths)} entries but {self._list_files[layout.IMAGE]} "
                                                 f"has {count}")
-            if role == "intrinsics":
+            if role == layout.INTRINSICS:
                 continue
             for k, (image, other) in enumerate(zip(self._images, paths)):
                 if _stem(image) != _stem(other):
                     raise InputDataError(list_path, f"line {k + 1} ({other}) does not match the image list "
                                                     f"({image}): the lists must be parallel")
+
+    def _hold_out(self, held: set[str], keep: bool) -> None:
+        """Keeps the list entries of the `held` sequences (keep=True, split "val") or of the others (train)."""
+        chosen = [k for k, p in enumerate(self._images) if (os.path.basename(_sequence_dir(p)) in held) == keep]
+        for name in ("_images", "_sparse", "_intrinsics", "_validity", "_gt", "_poses"):
+            paths = getattr(self, name)
+            if paths is not None:
+                setattr(self, name, [paths[k] for k in chosen])
 
     # -- public API (and SequenceFrames': len, frame_key, adjacent_index) ---------------------------------
 
@@ -221,7 +259,7 @@ class VoidDataset(SequenceFrames):
 def _sequence_dir(image_path: str) -> str:
     """<root>/data/<seq> for <root>/data/<seq>/image/<ts>.png (else the image's folder)."""
     folder = os.path.dirname(image_path)
-    return os.path.dirname(folder) if os.path.basename(folder) == "image" else folder
+    return os.path.dirname(folder) if os.path.basename(folder) == layout.IMAGE else folder
 
 
 def _stem(path: str) -> str:

@@ -3,7 +3,9 @@
 Every `train.log_every` steps (and at the last step) one JSON line goes to <workdir>/metrics.jsonl: the
 step, the mean of every step metric over the steps since the previous line (`skipped` and
 `learning_rate` are the latest values), images_per_sec and seconds_per_step of that window (the first
-window includes compilation). TensorBoard scalars go to <workdir>/tensorboard when the `tensorboard`
+window includes compilation), and the propagation diagnostics (`jaxdc.model.diagnostics`: prop<t>_change_m,
+prop<t>_self_weight, prop<t>_entropy per step t) of the updated model on the first `train.diagnostics_images`
+images of that step's batch, with all their sparse points (outside the jitted step; single-process runs). TensorBoard scalars go to <workdir>/tensorboard when the `tensorboard`
 package is installed (nothing otherwise). Checkpoints every `train.checkpoint_every` steps and at the end
 (layout: `jaxdc.train.checkpoint`).
 
@@ -32,16 +34,19 @@ import contextlib
 import json
 import math
 import os
+import sys
 import time
 
 import jax
 import numpy as np
+from flax import nnx
 from tqdm import tqdm
 
-from jaxdc.config import Config, config_to_json, validate_config
+from jaxdc.config import Config, check_supervision, config_to_json, validate_config
 from jaxdc.data.pipeline import make_train_iterator, steps_per_epoch
 from jaxdc.errors import ConfigError, InputDataError, Interrupted, TrainingDiverged
 from jaxdc.interrupts import StopRequests
+from jaxdc.model import diagnostics
 from jaxdc.train import distributed
 from jaxdc.train.checkpoint import CHECKPOINTS, Checkpointer
 from jaxdc.train.resume import check_resume_config
@@ -63,11 +68,16 @@ def summarise(window: list[dict], seconds: float, batch_size: int) -> dict:
     record = {}
     for key in window[0]:
         values = [float(m[key]) for m in window]
-        value = values[-1] if key in LATEST_VALUE_METRICS else float(np.mean(values))
-        record[key] = value if math.isfinite(value) else None
+        record[key] = values[-1] if key in LATEST_VALUE_METRICS else float(np.mean(values))
     record["images_per_sec"] = len(window) * batch_size / seconds
     record["seconds_per_step"] = seconds / len(window)
-    return record
+    return _null_if_not_finite(record)
+
+
+def _null_if_not_finite(record: dict) -> dict:
+    """`record` with every non-finite float replaced by None (JSON `null`: a bare NaN is not JSON)."""
+    return {key: None if isinstance(value, float) and not math.isfinite(value) else value
+            for key, value in record.items()}
 
 
 class _TensorBoard:
@@ -94,6 +104,14 @@ class _TensorBoard:
     def close(self) -> None:
         if self.writer is not None:
             self.writer.close()
+
+
+def _diagnostics_record(state, batch: dict, images: int) -> dict:
+    """`diagnostics.log_record` of the state's model on the first `images` images of `batch` ({} when 0)."""
+    if images < 1 or jax.process_count() > 1:  # multi-process: not run (slicing global arrays is unchecked there)
+        return {}
+    model = nnx.merge(state.graphdef, state.params, state.rest)
+    return diagnostics.log_record(diagnostics.diagnose(model, *(batch[key][:images] for key in ("rgb", "sparse", "K"))))
 
 
 def _truncate_metrics(path: str, step: int) -> None:
@@ -141,11 +159,15 @@ def train(config: Config, resume: bool = False, allow_config_change: bool = Fals
     already holds checkpoints (pass resume=True to continue it, or choose another train.workdir), or a
     resume whose config differs from the stored one (`jaxdc.train.resume`; allow_config_change lets the
     safe fields differ). Interrupted on SIGINT/SIGTERM, TrainingDiverged on a run gone non-finite
-    (module docstring).
+    (module docstring). A diagnostic loss (`check_supervision`) prints a warning line first, or is
+    refused for a paper-recipe config.
     """
     validate_config(config)
+    warning = check_supervision(config)
     distributed.initialize_from_env()  # multi-host runs (JAXDC_COORDINATOR, ...); before any JAX computation
     logging = distributed.is_logging_process()
+    if warning and logging:
+        print(warning, file=sys.stderr)
     workdir = os.path.abspath(config.train.workdir)
     with contextlib.ExitStack() as stack:
         if logging:  # the other processes of a multi-host run share process 0's workdir
@@ -195,7 +217,8 @@ def _train(config: Config, checkpointer: Checkpointer, workdir: str, logging: bo
         nonlocal window, window_start, final
         host = jax.device_get(window)
         seconds = time.perf_counter() - window_start
-        final = {"step": step, **summarise(host, seconds, batch_size)}
+        final = {"step": step, **summarise(host, seconds, batch_size),
+                 **_null_if_not_finite(_diagnostics_record(state, batch, config.train.diagnostics_images))}
         log.write(json.dumps(final, allow_nan=False) + "\n")
         log.flush()
         board.write(step, final)

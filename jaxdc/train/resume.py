@@ -15,8 +15,8 @@ from jaxdc.config import Config, config_to_dict
 from jaxdc.errors import ConfigError
 
 SAFE_TO_CHANGE = frozenset({
-    "name", "train.num_steps", "train.epochs", "train.log_every", "train.checkpoint_every",
-    "train.max_checkpoints", "train.max_nonfinite_steps", "data.num_workers", "data.read_threads",
+    "name", "train.num_steps", "train.epochs", "train.log_every", "train.diagnostics_images",
+    "train.checkpoint_every", "train.max_checkpoints", "train.max_nonfinite_steps", "data.num_workers", "data.read_threads",
     "data.prefetch", "data.eval_batch_size", "data.eval_height", "data.eval_width",
 })
 SAFE_SECTIONS = ("eval.",)  # every field of these sections is safe to change

@@ -22,6 +22,11 @@ def root(tmp_path_factory):
                           test_scenes=1)
 
 
+def config(*overrides):
+    """The default config without the propagation diagnostics (they need a real model)."""
+    return apply_overrides(Config(), ["eval.diagnostics=False", *overrides])
+
+
 class CountingNetwork(Network):
     """A Network whose forward pass only counts its calls (returns the sparse map as the depth)."""
 
@@ -38,7 +43,7 @@ class CountingNetwork(Network):
 
 
 def test_a_missing_sparsity_fails_before_any_is_evaluated(root):
-    network = CountingNetwork(Config())
+    network = CountingNetwork(config())
     with pytest.raises(InputDataError, match="test_sparse_depth_uniform_300.txt: list file not found"):
         evaluate_networks([network], root, sparsity=(200, 300))
     assert network.calls == 0  # 200 was not evaluated first
@@ -48,11 +53,11 @@ def test_a_missing_sparsity_fails_before_any_is_evaluated(root):
 
 
 def test_an_eval_crop_larger_than_the_images_names_the_value_and_the_image(root):
-    config = apply_overrides(Config(), ["data.eval_height=48", "data.eval_width=32"])
+    too_tall = config("data.eval_height=48", "data.eval_width=32")
     with pytest.raises(ConfigError, match=r"data.eval_height x data.eval_width = 48x32: larger than the 24x32 test "
                                           r"image .*image/000000.png"):
-        evaluate_networks([CountingNetwork(config)], root)
-    fits = apply_overrides(Config(), ["data.eval_height=24", "data.eval_width=32"])  # negative control
+        evaluate_networks([CountingNetwork(too_tall)], root)
+    fits = config("data.eval_height=24", "data.eval_width=32")  # negative control
     evaluate_networks([CountingNetwork(fits)], root)
 
 
@@ -65,4 +70,4 @@ def test_a_test_image_without_sparse_points_is_named(root, tmp_path):
     cv2.imwrite(emptied, np.zeros((24, 32), np.uint16))
     with pytest.raises(InputDataError, match=r"scene_001/image/000001.png: test frame 'scene_001/000001' has no "
                                              "sparse depth point"):
-        evaluate_networks([CountingNetwork(Config())], copy)
+        evaluate_networks([CountingNetwork(config())], copy)

@@ -312,7 +312,7 @@ def test_a_dataset_without_any_sparse_point_is_refused(dataset_root, tmp_path):
 
 
 def test_ablate_refuses_a_stale_variant_folder(finished_run, dataset_root, tmp_path):
-    from jaxdc.eval.ablate import run_ablation
+    from jaxdc.workflows.ablate import run_ablation
 
     out = tmp_path / "study"
     shutil.copytree(finished_run, out / "runs" / "no_attention")  # a folder left by another study

@@ -1,0 +1,39 @@
+"""Config of the loss layer: the weights and switches of the three self-supervised terms (Eqs. 9-12)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from jaxdc.field_checks import FieldChecks
+
+
+@dataclasses.dataclass(frozen=True)
+class LossConfig:
+    sparse_weight: float = 1.0  # weight of the masked MSE on sparse pixels (Eq. 9)
+    gamma_photometric: float = 0.1  # gamma_1 of Eq. 12
+    gamma_smoothness: float = 0.1  # gamma_2 of Eq. 12
+    geometry_consistency: bool = True  # ablation: False -> gamma_1 = 0 (no photometric term)
+    photometric_scales: int = 4  # scales 1, 2, 4, ... built by 2x2 average pooling, weighted 1/scale
+    intensity_scale: float = 255.0  # images are in [0, 1]; the photometric L1 is on rgb * this (255 = paper)
+    step_weights: tuple[float, ...] = ()  # weight per propagation step output (auxiliary loss); () = all 1
+    d0_weight: float = 1.0  # weight of Eq. 12 on the raw initial depth D0 (0 = propagation outputs only)
+    sparse_holdout: float = 0.0  # fraction of sparse points hidden from the network each step, kept as targets
+    # "self": the paper's self-supervised Eq. 12. "gt_ceiling": DIAGNOSTIC only, MSE on every valid ground-truth
+    # pixel instead (jaxdc.losses docstring); refused for a paper-recipe config (`jaxdc.config.check_supervision`).
+    supervision: str = "self"
+
+    def problems(self) -> list[str]:
+        """Values no run can use (`jaxdc.field_checks`); [] when the section is usable (`supervision` is
+        checked by `jaxdc.config.check_supervision`, which also knows the paper-recipe rule)."""
+        checks = FieldChecks("loss", self)
+        checks.non_negative("sparse_weight", "gamma_photometric", "gamma_smoothness", "d0_weight")
+        checks.positive("intensity_scale")
+        checks.at_least(1, "photometric_scales")
+        checks.fraction("sparse_holdout")
+        checks.require("step_weights", all(math.isfinite(w) and w >= 0 for w in self.step_weights),
+                       "must be finite weights >= 0")
+        return checks.problems
+
+
+SUPERVISION_MODES = ("self", "gt_ceiling")
