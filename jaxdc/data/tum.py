@@ -187,6 +187,10 @@ class TumDataset(SequenceFrames):
         """Path of frame i's colour image (what error messages about frame i name)."""
         return self._rgb[i]
 
+    def source_files(self, i: int) -> tuple[str, ...]:
+        """The files a pose of frame i is computed from: its image and the depth its sparse points come from."""
+        return (self._rgb[i], self._depth[i])
+
     def intrinsics(self, i: int) -> np.ndarray:
         """K of frame i: (3,3) float32."""
         return self._K[i].copy()

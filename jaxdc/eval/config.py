@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from jaxdc.field_checks import FieldChecks
+
 
 @dataclasses.dataclass(frozen=True)
 class EvalConfig:
@@ -15,3 +17,15 @@ class EvalConfig:
     edge_band_px: int = 3  # edge band: pixels (square, Chebyshev distance) around a discontinuity pixel
     diagnostics: bool = True  # `jaxdc eval` also reports each network's propagation diagnostics (one more pass)
     ablation_sparsity: tuple[int, ...] = (200, 500, 800)  # `jaxdc ablate`: train (= test) points per variant
+
+    def problems(self) -> list[str]:
+        """Values no evaluation can use (`jaxdc.field_checks`); [] when the section is usable. The protocol
+        name is checked against `jaxdc.eval.metrics.PROTOCOLS` by `jaxdc.config.validate_config`."""
+        checks = FieldChecks("eval", self)
+        checks.one_of("split", ("train", "val", "test"))
+        checks.positive("edge_threshold")
+        checks.at_least(0, "edge_band_px")
+        for name in ("sparsity", "ablation_sparsity"):
+            checks.require(name, bool(getattr(self, name)) and all(n >= 1 for n in getattr(self, name)),
+                           "must be positive point counts, at least one")
+        return checks.problems

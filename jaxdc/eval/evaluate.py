@@ -179,9 +179,11 @@ def evaluate_networks(networks: list[Network], data: str, protocol: str | None =
     sparsities = tuple(sparsity or first.eval.sparsity)
     split = split or first.eval.split
     band = EdgeBand(first.eval.edge_threshold, first.eval.edge_band_px)
+    # Every sparsity's files are opened before any is evaluated: a missing one fails in seconds, not
+    # after the others have run (and nothing is written then).
+    batches_of = {points: make_eval_batches(first, data, split, points) for points in sparsities}
     entries, diagnosed = [], []
-    for points in sparsities:
-        batches = make_eval_batches(first, data, split, points)
+    for points, batches in batches_of.items():
         if first.eval.diagnostics:
             checkpoints = {net.label: net.checkpoint for net in networks}
             diagnosed += [{"method": label, "sparsity": points, "checkpoint": checkpoints[label], **values}

@@ -29,7 +29,6 @@ from jaxdc.geometry.pyramid import empty_mask_pyramid, pyramid
 from jaxdc.geometry.sampling import inverse_warp
 from jaxdc.losses.config import SUPERVISION_MODES, LossConfig  # re-exported: `from jaxdc.losses import LossConfig`
 
-
 def _safe_divide(numerator: jax.Array, denominator: jax.Array) -> jax.Array:
     """numerator / denominator, and 0 where the denominator is 0 (no NaN in values or gradients)."""
     nonzero = denominator > 0

@@ -140,7 +140,7 @@ def test_real_pose_table_is_joined_and_checked(void_root):
     fake = FakePoses(reader)
     pairs = sorted({(reader.frame_key(i), reader.frame_key(j)) for i in range(len(reader))
                     for j in reader.adjacent_index(i)})
-    dataset = DatasetId.of(void_root, "train", [reader.frame_key(i) for i in range(len(reader))])
+    dataset = DatasetId.of_reader(reader, "train")
     rows = [(a, b, *fake.lookup(a, b), {"status": "ok"}) for a, b in pairs]
     PoseTable.from_rows(dataset, {}, [], rows[1:]).save(config.data.pose_table)
     with pytest.raises(InputDataError, match="no pose for frame"):
@@ -245,7 +245,7 @@ def test_training_leaves_out_the_validation_sequence_and_joins_the_whole_lists_p
     fake = FakePoses(whole, invalid=None)
     pairs = sorted({(whole.frame_key(i), whole.frame_key(j)) for i in range(len(whole))
                     for j in whole.adjacent_index(i)})
-    dataset = DatasetId.of(void_root, "train", [whole.frame_key(i) for i in range(len(whole))])
+    dataset = DatasetId.of_reader(whole, "train")
     table = f"{void_root}/poses_train_whole.npz"
     PoseTable.from_rows(dataset, {}, [], [(a, b, *fake.lookup(a, b), {"status": "ok"}) for a, b in pairs]).save(table)
     config = make_config(void_root, augment=False, pose_table=table, val_scenes=1)
