@@ -10,7 +10,9 @@ demo's data (6 scenes x 20 frames at 96x128, 150 steps; see README "Results on t
   measurements (test RMSE 0.152 m vs 0.142 m at scale 1);
 - 20 % of the sparse points hidden from the network each step and kept as targets, so the sparse
   term supervises propagation where there is no measurement;
-- learning rate 1e-3 (1e-4 learns too little in a few hundred steps).
+- learning rate 1e-3 (1e-4 learns too little in a few hundred steps), halved every 750 steps: a period in
+  steps, so that it does not depend on how many frames the data has (in epochs, a small dataset's short
+  epochs would halve it every few steps); 750 is the demo data's 15 epochs of 50 steps.
 Like every config it keeps the DataConfig default of no zoom augmentation (a zoom thins the sparse points
 in the crop, and the network then over-corrects the denser test input; README "Results").
 """
@@ -30,7 +32,7 @@ def get_config() -> Config:
         model=ModelConfig(encoder_depth=10, base_width=16, guidance_channels=16, propagation_steps=3,
                           num_neighbours=8, window_radius=3, mlp_layers=2, mlp_hidden=16, scaffold=True),
         loss=LossConfig(intensity_scale=1.0, sparse_holdout=0.2),
-        train=TrainConfig(batch_size=4, learning_rate=1e-3, num_steps=600, log_every=10,
+        train=TrainConfig(batch_size=4, learning_rate=1e-3, lr_halving_steps=750, num_steps=600, log_every=10,
                           checkpoint_every=200, workdir="runs/synthetic"),
         eval=EvalConfig(protocol="synthetic", sparsity=(500,)),
     )

@@ -9,7 +9,8 @@ import dataclasses
 class TrainConfig:
     batch_size: int = 4  # global batch size (images per step)
     learning_rate: float = 1e-4  # Adam initial learning rate
-    lr_halving_epochs: float = 15.0  # the learning rate halves every this many epochs
+    lr_halving_epochs: float = 15.0  # the learning rate halves every this many epochs (when lr_halving_steps is 0)
+    lr_halving_steps: int = 0  # the learning rate halves every this many steps; 0 = every lr_halving_epochs epochs
     epochs: float = 60.0  # training length in epochs (num_steps wins when > 0)
     num_steps: int = 0  # training length in steps; 0 = derive from epochs
     log_every: int = 10  # steps between JSON metric lines

@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 import os
 import time
+import warnings
 
 import jax
 import numpy as np
@@ -33,7 +34,7 @@ from jaxdc.config import Config, ConfigError, config_to_json
 from jaxdc.data.pipeline import make_train_iterator, steps_per_epoch
 from jaxdc.train import distributed
 from jaxdc.train.checkpoint import CHECKPOINTS, Checkpointer
-from jaxdc.train.state import build_model, create_train_state
+from jaxdc.train.state import build_model, create_train_state, schedule_warning
 from jaxdc.train.step import optimizer_and_step, step_inputs
 
 LATEST_VALUE_METRICS = ("skipped", "learning_rate")  # logged as the window's last value, not its mean
@@ -117,6 +118,9 @@ def train(config: Config, resume: bool = False) -> dict:
 
     epoch_steps = steps_per_epoch(config)
     num_steps = total_steps(config, epoch_steps)
+    starved = schedule_warning(config.train, epoch_steps, num_steps)
+    if starved and logging:
+        warnings.warn(starved, stacklevel=2)
     mesh = distributed.training_mesh(config.train.batch_size)  # None with one device
     optimizer, train_step = optimizer_and_step(config.train, epoch_steps, config.loss)
     state = create_train_state(build_model(config), optimizer, config.seed)

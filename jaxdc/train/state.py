@@ -7,6 +7,8 @@ step and orbax saves it as is.
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 import optax
@@ -41,10 +43,42 @@ class TrainState:
     skipped: jax.Array
 
 
+# A schedule that takes the rate below this fraction of train.learning_rate before the last step is
+# reported (`schedule_warning`): from there on a run barely learns.
+LOW_RATE_FRACTION = 0.01
+
+
+def halving_period(train: TrainConfig, steps_per_epoch: int) -> int:
+    """Optimiser updates between two halvings: train.lr_halving_steps if > 0, else lr_halving_epochs epochs."""
+    if train.lr_halving_steps > 0:
+        return train.lr_halving_steps
+    return max(1, round(train.lr_halving_epochs * steps_per_epoch))
+
+
 def learning_rate_schedule(train: TrainConfig, steps_per_epoch: int) -> optax.Schedule:
-    """train.learning_rate halved every train.lr_halving_epochs epochs (staircase), by optimiser update."""
-    period = max(1, round(train.lr_halving_epochs * steps_per_epoch))
-    return optax.exponential_decay(train.learning_rate, transition_steps=period, decay_rate=0.5, staircase=True)
+    """train.learning_rate halved every `halving_period` updates (staircase), by optimiser update."""
+    return optax.exponential_decay(train.learning_rate, transition_steps=halving_period(train, steps_per_epoch),
+                                   decay_rate=0.5, staircase=True)
+
+
+def schedule_warning(train: TrainConfig, steps_per_epoch: int, num_steps: int) -> str | None:
+    """Why the schedule starves a run of `num_steps` updates, or None when it does not.
+
+    The staircase rate is lr * 0.5**(n // period) at update n (0-based), below LOW_RATE_FRACTION of lr
+    from the first update with 0.5**(n // period) < LOW_RATE_FRACTION on. A short epoch (few frames)
+    makes an epoch-based period short, which is how a small dataset loses its learning rate unnoticed.
+    """
+    period = halving_period(train, steps_per_epoch)
+    halvings = math.floor(math.log2(1.0 / LOW_RATE_FRACTION)) + 1  # the first n // period with rate < 1 %
+    first_low = halvings * period
+    if first_low >= num_steps:
+        return None
+    source = (f"train.lr_halving_steps = {train.lr_halving_steps}" if train.lr_halving_steps > 0 else
+              f"train.lr_halving_epochs = {train.lr_halving_epochs:g} at {steps_per_epoch} steps per epoch")
+    return (f"{source} halves the learning rate every {period} steps: it falls below "
+            f"{LOW_RATE_FRACTION:.0%} of train.learning_rate = {train.learning_rate:g} at step {first_low + 1} of "
+            f"{num_steps}, and the rest of the run barely learns; set train.lr_halving_steps (e.g. "
+            f"{max(1, num_steps // 2)}) to choose the decay in steps")
 
 
 def make_optimizer(train: TrainConfig, steps_per_epoch: int) -> optax.GradientTransformation:

@@ -19,7 +19,7 @@ from flax import nnx
 
 from jaxdc.losses import LossConfig, total_loss
 from jaxdc.train.config import TrainConfig
-from jaxdc.train.state import TrainState, current_learning_rate, make_optimizer
+from jaxdc.train.state import TrainState, current_learning_rate, halving_period, make_optimizer
 
 # Batch keys the step reads (the pipeline's `index` stays on the host). gt only feeds monitor metrics.
 STEP_KEYS = ("rgb", "sparse", "K", "rgb_adj", "pose", "pose_valid", "gt")
@@ -110,10 +110,8 @@ def make_train_step(optimizer: optax.GradientTransformation, loss_config: LossCo
 
 
 @functools.lru_cache(maxsize=16)
-def _optimizer_and_step(learning_rate: float, lr_halving_epochs: float, steps_per_epoch: int,
-                        loss_config: LossConfig):
-    optimizer = make_optimizer(TrainConfig(learning_rate=learning_rate, lr_halving_epochs=lr_halving_epochs),
-                               steps_per_epoch)
+def _optimizer_and_step(learning_rate: float, period: int, loss_config: LossConfig):
+    optimizer = make_optimizer(TrainConfig(learning_rate=learning_rate, lr_halving_steps=period), steps_per_epoch=1)
     return optimizer, make_train_step(optimizer, loss_config)
 
 
@@ -121,6 +119,7 @@ def optimizer_and_step(train: TrainConfig, steps_per_epoch: int, loss_config: Lo
     """(optimizer, train_step) for these settings, shared within the process.
 
     Repeated `train()` calls with the same optimiser and loss settings (a resumed run, ablations, tests)
-    reuse one jitted step, so they compile once; the workdir and loop settings do not matter.
+    reuse one jitted step, so they compile once; the workdir and loop settings do not matter, nor how
+    the halving period was given (in steps or in epochs).
     """
-    return _optimizer_and_step(train.learning_rate, train.lr_halving_epochs, steps_per_epoch, loss_config)
+    return _optimizer_and_step(train.learning_rate, halving_period(train, steps_per_epoch), loss_config)
