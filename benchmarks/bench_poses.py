@@ -6,9 +6,11 @@ Accuracy: every pair (i, i +- offset) of a few sequences rendered with `render_s
 estimated and compared with the ground truth T_ij = inv(P_j) @ P_i: success rate, median and
 90th-percentile rotation error (degrees) and translation error (cm) over the valid pairs, and the
 share of valid pairs that are badly wrong (> 1 degree or > 5 cm: those would mislead training).
-Three tables:
+Four tables:
   main     : 240x320 (the `jaxdc synth` default) and 480x640; offset 2 (configs/synthetic.py's
              adjacency); uniform-500 and feature-like-500 sparse samples (jaxdc.data.sparse); both policies;
+  radius   : 240x320 and 480x640, offset 2, 150 / 500 / 1500 feature-like samples (VOID's densities):
+             the "nearest" radius fixed at 4 px against radii that follow the samples' spacing;
   harder   : 240x320, offsets 5 and 10 (VOID's adjacency), 200 uniform / 150 feature-like samples;
   policy   : 240x320, offset 10, the parameters of each depth policy.
 Throughput: pairs per second of the whole `jaxdc poses` stage (PNG reading included, worker start-up
@@ -42,6 +44,7 @@ from jaxdc.poses.stage import build_pose_table, open_dataset, pose_settings
 
 BAD_ROTATION_DEG, BAD_TRANSLATION_M = 1.0, 0.05  # a "valid" pair worse than this would mislead training
 NO_CHECK = 1e9  # a depth_consistency no pair of samples can exceed: the check switched off
+RADIUS_SPACINGS = (0.25, 0.32, 0.5)  # "nearest" radii as fractions of the samples' spacing, compared in "radius"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,7 +63,11 @@ def _policy_label(config: PoseConfig) -> str:
     if config.depth_policy == "dilate":
         return f"dilate {config.dilate_size}x{config.dilate_size}"
     consistency = "off" if config.depth_consistency >= NO_CHECK else f"{config.depth_consistency:g}"
-    return f"nearest r={config.nearest_radius_px:g} px, consistency {consistency}"
+    radius = f"r={config.nearest_radius_px:g} px"
+    if config.nearest_radius_spacing > 0:
+        radius = (f"r={config.nearest_radius_spacing:g} x spacing" if config.nearest_radius_px == 0
+                  else f"r=max({config.nearest_radius_px:g} px, {config.nearest_radius_spacing:g} x spacing)")
+    return f"nearest {radius}, consistency {consistency}"
 
 
 def cases_for(table: str, sparse: list[tuple[str, int]], offsets: list[int], configs: list[PoseConfig]) -> list[Case]:
@@ -78,7 +85,7 @@ def draw_sparse(sequence, k: int, kind: str, count: int, seed: int) -> np.ndarra
 
 def accuracy(height: int, width: int, seeds: list[int], frames: int, cases: list[Case]) -> list[dict]:
     """One result row per case: success rate and error quantiles against ground truth."""
-    results = {case: [] for case in cases}  # case -> list of (valid, rotation error deg, translation error m, corr)
+    results = {case: [] for case in cases}  # case -> (valid, rotation error deg, translation error m, corr, radius)
     for seed in seeds:
         sequence = render_sequence(seed, frames, height, width)
         features = [estimate.extract_features(rgb, PoseConfig()) for rgb in sequence.rgb]
@@ -95,7 +102,9 @@ def accuracy(height: int, width: int, seeds: list[int], frames: int, cases: list
                                                              sequence.K, case.config)
                     truth = np.linalg.inv(sequence.cam_to_world[j]) @ sequence.cam_to_world[i]
                     rot, trans = estimate.pose_error(result.T_ij, truth)
-                    results[case].append((result.valid, rot, trans, result.qc["num_correspondences"]))
+                    radius = (estimate.nearest_radius(sparse_maps[key][i], case.config)
+                              if case.config.depth_policy == "nearest" else float("nan"))
+                    results[case].append((result.valid, rot, trans, result.qc["num_correspondences"], radius))
     return [_row(case, values, height, width) for case, values in results.items()]
 
 
@@ -111,10 +120,12 @@ def _row(case: Case, values: list, height: int, width: int) -> dict:
             "trans_median_cm": 100 * _quantile(trans, 50), "trans_p90_cm": 100 * _quantile(trans, 90),
             "bad_valid_rate": float(np.mean((rot > BAD_ROTATION_DEG) | (trans > BAD_TRANSLATION_M)))
             if valid.any() else float("nan"),
-            "median_correspondences": float(np.nanmedian(corr)) if np.isfinite(corr).any() else 0.0}
+            "median_correspondences": float(np.nanmedian(corr)) if np.isfinite(corr).any() else 0.0,
+            "median_radius_px": _quantile(np.array([v[4] for v in values]), 50)}
 
 
 def _quantile(values: np.ndarray, q: float) -> float:
+    values = values[np.isfinite(values)]
     return float(np.percentile(values, q)) if len(values) else float("nan")
 
 
@@ -144,9 +155,10 @@ def machine() -> dict:
 
 
 _COLUMNS = ("| resolution | sparse | offset | policy | pairs | success | rot median (deg) | rot p90 (deg) "
-            "| trans median (cm) | trans p90 (cm) | bad valid | correspondences (median) |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|---|")
+            "| trans median (cm) | trans p90 (cm) | bad valid | correspondences (median) | radius (px, median) |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 _TITLES = {"main": "Default data (targets: success >= 90 %, median rotation < 0.5 deg, median translation < 2 cm)",
+           "radius": "Keypoint-depth radius: fixed, or following the samples' spacing sqrt(H*W / samples) (offset 2)",
            "harder": "Harder: larger baselines, fewer samples",
            "policy": "Depth-policy parameters (240x320, offset 10)"}
 
@@ -165,7 +177,7 @@ def markdown(report: dict) -> str:
             lines.append(f"| {r['resolution']} | {r['sparse']} | {r['offset']} | {r['policy']} | {r['pairs']} | "
                          f"{100 * r['success_rate']:.1f} % | {r['rot_median_deg']:.3f} | {r['rot_p90_deg']:.3f} | "
                          f"{r['trans_median_cm']:.2f} | {r['trans_p90_cm']:.2f} | {100 * r['bad_valid_rate']:.1f} % | "
-                         f"{r['median_correspondences']:.0f} |")
+                         f"{r['median_correspondences']:.0f} | {r['median_radius_px']:.1f} |")
     lines += ["", "## Throughput of `jaxdc poses` (VOID-layout PNGs, offsets +-2)", "",
               "| resolution | workers | pairs | seconds | pairs/s | success |", "|---|---|---|---|---|---|"]
     for r in report["throughput"]:
@@ -183,13 +195,18 @@ def main(argv: list[str] | None = None) -> int:
     base = PoseConfig()
     policies = [base, dataclasses.replace(base, depth_policy="dilate")]
     main_cases = cases_for("main", [("uniform", 500), ("features", 500)], [2], policies)
-    low_res = (main_cases + cases_for("harder", [("uniform", 500), ("uniform", 200), ("features", 150)], [5, 10],
-                                      policies)
+    radius_cases = cases_for("radius", [("features", 150), ("features", 500), ("features", 1500)], [2],
+                             [dataclasses.replace(base, nearest_radius_spacing=0.0),  # fixed at 4 px
+                              dataclasses.replace(base, nearest_radius_px=0.0)]  # the spacing rule without its floor
+                             + [dataclasses.replace(base, nearest_radius_spacing=c) for c in RADIUS_SPACINGS])
+    low_res = (main_cases + radius_cases
+               + cases_for("harder", [("uniform", 500), ("uniform", 200), ("features", 150)], [5, 10], policies)
                + cases_for("policy", [("uniform", 500)], [10],
-                           [dataclasses.replace(base, nearest_radius_px=r) for r in (2.0, 6.0, 8.0)]
+                           [dataclasses.replace(base, nearest_radius_px=r, nearest_radius_spacing=0.0)
+                            for r in (2.0, 6.0, 8.0)]
                            + [dataclasses.replace(base, depth_consistency=NO_CHECK)]
                            + [dataclasses.replace(base, depth_policy="dilate", dilate_size=s) for s in (8, 12)]))
-    seeds, frames, high_seeds, high_frames, dataset_frames = [0, 1, 2, 3], 24, [0, 1], 10, 40
+    seeds, frames, high_seeds, high_frames, dataset_frames = [0, 1, 2, 3], 24, [0, 1, 2], 10, 40
     if args.quick:
         seeds, frames, high_seeds, high_frames, dataset_frames = [0], 12, [0], 5, 8
     report = {"date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
@@ -199,7 +216,8 @@ def main(argv: list[str] | None = None) -> int:
                            "pose_config": dataclasses.asdict(base)},
               "accuracy": [], "throughput": []}
     for (height, width), run_seeds, run_frames, cases in (((240, 320), seeds, frames, low_res),
-                                                          ((480, 640), high_seeds, high_frames, main_cases)):
+                                                          ((480, 640), high_seeds, high_frames,
+                                                           main_cases + radius_cases)):
         start = time.perf_counter()
         report["accuracy"] += accuracy(height, width, run_seeds, run_frames, cases)
         print(f"accuracy {height}x{width}: {time.perf_counter() - start:.1f} s", flush=True)

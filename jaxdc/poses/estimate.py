@@ -1,9 +1,10 @@
 """Relative pose of two frames from SIFT matches and frame i's sparse depth: PnP inside RANSAC.
 
 Keypoints of frame i get a depth from frame i's sparse map (`PoseConfig.depth_policy`) and are
-back-projected, at their sub-pixel positions, to 3-D points in camera i. Their SIFT matches in frame j
-are 2-D points. PnP on these 3-D/2-D pairs returns the rigid motion that takes camera-i coordinates to
-camera-j coordinates, which is exactly T_ij (DESIGN.md); nothing is inverted afterwards.
+back-projected with frame i's K, at their sub-pixel positions, to 3-D points in camera i. Their SIFT
+matches in frame j are 2-D points of camera j, so PnP projects with frame j's K. PnP on these 3-D/2-D
+pairs returns the rigid motion that takes camera-i coordinates to camera-j coordinates, which is exactly
+T_ij (the README's convention); nothing is inverted afterwards.
 
 Solver: `cv2.solvePnPRansac` with EPnP (default) as the minimal solver and an explicit inlier threshold,
 iteration count and confidence; OpenCV re-fits the winning hypothesis on all its inliers, then
@@ -35,7 +36,7 @@ QC_FIELDS = ("num_keypoints_i", "num_keypoints_j", "num_matches", "num_correspon
 # qc["status"]: "ok" or the first check that failed, in the order they are made.
 STATUSES = ("ok", "same_frame", "too_few_keypoints", "no_sparse_depth", "too_few_correspondences",
             "ransac_failed", "too_few_inliers", "low_inlier_ratio", "reprojection_error",
-            "implausible_translation", "implausible_rotation")
+            "implausible_translation", "implausible_rotation", "disagrees_with_reference")
 
 DEPTH_POLICIES = ("nearest", "dilate")
 PNP_METHODS = {"epnp": cv2.SOLVEPNP_EPNP, "ap3p": cv2.SOLVEPNP_AP3P, "iterative": cv2.SOLVEPNP_ITERATIVE}
@@ -71,6 +72,11 @@ def validate_pose_config(config: PoseConfig) -> None:
         raise ValueError(f"poses.ratio={config.ratio}: must be in (0, 1]")
     if config.dilate_size < 1 or config.nearest_radius_px < 0 or config.reprojection_error_px <= 0:
         raise ValueError("poses.dilate_size must be >= 1, nearest_radius_px >= 0, reprojection_error_px > 0")
+    if config.nearest_radius_spacing < 0 or config.max_reference_error_ratio <= 0:
+        raise ValueError("poses.nearest_radius_spacing must be >= 0, max_reference_error_ratio > 0")
+    if config.nearest_radius_px == 0 and config.nearest_radius_spacing == 0:
+        raise ValueError("poses.nearest_radius_px and poses.nearest_radius_spacing are both 0: no keypoint would "
+                         "get a depth")
 
 
 def to_gray_uint8(rgb: np.ndarray) -> np.ndarray:
@@ -114,11 +120,25 @@ def _sparse_2d(sparse: np.ndarray, height: int, width: int) -> np.ndarray:
     return np.where(np.isfinite(sparse) & (sparse > 0), sparse, 0.0).astype(np.float32)
 
 
+def nearest_radius(sparse: np.ndarray, config: PoseConfig) -> float:
+    """The "nearest" policy's radius in pixels for a (H,W) sparse map: nearest_radius_px, or
+    nearest_radius_spacing times the mean spacing of the map's samples, sqrt(H * W / samples), if larger.
+
+    A fixed radius reaches a sample from a share of the keypoints that falls as the samples grow farther
+    apart in pixels (a higher resolution, fewer samples): 4 px at 480x640 with 500 samples gives few
+    correspondences. Where samples are dense, a radius below nearest_radius_px (about a small SIFT
+    keypoint's support) loses correspondences and accuracy, so that is the floor. Measured in
+    benchmarks/results/pose_accuracy.md ("Keypoint-depth radius").
+    """
+    samples = max(int(np.count_nonzero(sparse)), 1)
+    return float(max(config.nearest_radius_px, config.nearest_radius_spacing * np.sqrt(sparse.size / samples)))
+
+
 def keypoint_depth(points: np.ndarray, sparse: np.ndarray, config: PoseConfig) -> np.ndarray:
     """Depth (M,) in metres for sub-pixel keypoints `points` (M,2) [u, v] from a (H,W) sparse map; 0 = none.
 
     "dilate" (the published approach): max-filter the sparse map with a dilate_size square and read it
-    at the rounded keypoint. "nearest": the nearest sparse sample within nearest_radius_px of the
+    at the rounded keypoint. "nearest": the nearest sparse sample within `nearest_radius` of the
     sub-pixel keypoint, rejected when the samples within that radius span more than depth_consistency
     of its depth (the keypoint then likely sits on a depth edge, where borrowing a neighbour's depth is
     wrong by the size of the step).
@@ -138,14 +158,15 @@ def keypoint_depth(points: np.ndarray, sparse: np.ndarray, config: PoseConfig) -
     # radius of the sub-pixel keypoint (|offset| <= radius + 0.5), in row-major order so ties are stable.
     sample_id = np.full((height, width), -1, np.int64)
     sample_id[rows, cols] = np.arange(len(rows))
-    reach = int(np.floor(config.nearest_radius_px + 0.5))
+    radius = nearest_radius(sparse, config)
+    reach = int(np.floor(radius + 0.5))
     dv, du = np.mgrid[-reach:reach + 1, -reach:reach + 1].reshape(2, 1, -1)
     cand_u = np.rint(points[:, :1]).astype(np.int64) + du  # (M, window)
     cand_v = np.rint(points[:, 1:]).astype(np.int64) + dv
     inside = (cand_u >= 0) & (cand_u < width) & (cand_v >= 0) & (cand_v < height)
     ids = np.where(inside, sample_id[np.clip(cand_v, 0, height - 1), np.clip(cand_u, 0, width - 1)], -1)
     d2 = (cand_u - points[:, :1]) ** 2 + (cand_v - points[:, 1:]) ** 2
-    within = (ids >= 0) & (d2 <= config.nearest_radius_px ** 2)
+    within = (ids >= 0) & (d2 <= radius ** 2)
     z = np.where(within, sparse[rows, cols][np.maximum(ids, 0)], 0.0)
     nearest = np.where(within, d2, np.inf).argmin(axis=1)
     z_near = z[np.arange(len(points)), nearest]
@@ -178,6 +199,22 @@ def pose_error(T_est: np.ndarray, T_ref: np.ndarray) -> tuple[float, float]:
     return rotation, float(np.linalg.norm(T_est[:3, 3] - T_ref[:3, 3]))
 
 
+def motion_relative_error(T_est: np.ndarray, T_ref: np.ndarray, depth_m: float) -> float:
+    """How far T_est is from T_ref as a fraction of the motion T_ref itself (both (4,4) T_ij).
+
+    Translation and rotation are put on one scale, metres at the scene's depth `depth_m` (a rotation by
+    angle a moves a point at that depth by about a * depth_m): error = |t_est - t_ref| + a_err * depth_m,
+    motion = |t_ref| + a_ref * depth_m. Above 1 the estimate is farther from the truth than the identity
+    ("no motion") is; where there is no motion at all any error is infinitely large.
+    """
+    rotation_error, translation_error = pose_error(T_est, T_ref)
+    error = translation_error + np.radians(rotation_error) * depth_m
+    motion = float(np.linalg.norm(T_ref[:3, 3])) + np.radians(rotation_angle_deg(T_ref[:3, :3])) * depth_m
+    if motion <= 0.0:
+        return 0.0 if error <= 0.0 else float("inf")
+    return float(error / motion)
+
+
 def failed(status: str, qc: dict | None = None) -> PoseEstimate:
     """Identity, valid=False, and the QC gathered so far (missing fields NaN) with the failure reason."""
     full = {name: float("nan") for name in QC_FIELDS}
@@ -195,9 +232,13 @@ def _reprojection_px(object_points, image_points, rvec, tvec, K) -> tuple[np.nda
 
 
 def estimate_from_features(features_i: Features, features_j: Features, sparse_i: np.ndarray, K: np.ndarray,
-                           config: PoseConfig) -> PoseEstimate:
-    """The pose stage after feature extraction (so a frame's SIFT can be reused across its pairs)."""
+                           config: PoseConfig, K_j: np.ndarray | None = None) -> PoseEstimate:
+    """The pose stage after feature extraction (so a frame's SIFT can be reused across its pairs).
+
+    K: (3,3) intrinsics of frame i (back-projection); K_j: frame j's (projection in PnP), None = K.
+    """
     K = check_intrinsics(K, "K")
+    K_j = K if K_j is None else check_intrinsics(K_j, "K_j")
     validate_pose_config(config)
     qc = {"num_keypoints_i": float(len(features_i.points)), "num_keypoints_j": float(len(features_j.points))}
     if min(len(features_i.points), len(features_j.points)) < MIN_POINTS:
@@ -221,7 +262,7 @@ def estimate_from_features(features_i: Features, features_j: Features, sparse_i:
     cv2.setRNGSeed(config.seed)
     try:
         ok, rvec, tvec, inliers = cv2.solvePnPRansac(
-            object_points, image_points, K, None, iterationsCount=config.ransac_iterations,
+            object_points, image_points, K_j, None, iterationsCount=config.ransac_iterations,
             reprojectionError=config.reprojection_error_px, confidence=config.ransac_confidence,
             flags=PNP_METHODS[config.pnp_method])
     except cv2.error:
@@ -231,8 +272,8 @@ def estimate_from_features(features_i: Features, features_j: Features, sparse_i:
         return failed("ransac_failed", qc)
     if config.refine:
         inliers = inliers.reshape(-1)
-        rvec, tvec = cv2.solvePnPRefineLM(object_points[inliers], image_points[inliers], K, None, rvec, tvec)
-    error, in_front = _reprojection_px(object_points, image_points, rvec, tvec, K)
+        rvec, tvec = cv2.solvePnPRefineLM(object_points[inliers], image_points[inliers], K_j, None, rvec, tvec)
+    error, in_front = _reprojection_px(object_points, image_points, rvec, tvec, K_j)
     is_inlier = (error < config.reprojection_error_px) & in_front
     T = np.eye(4)
     T[:3, :3] = cv2.Rodrigues(rvec)[0]
@@ -258,14 +299,15 @@ def estimate_from_features(features_i: Features, features_j: Features, sparse_i:
 
 
 def estimate_relative_pose(rgb_i: np.ndarray, rgb_j: np.ndarray, sparse_i: np.ndarray, K: np.ndarray,
-                           config: PoseConfig) -> PoseEstimate:
+                           config: PoseConfig, K_j: np.ndarray | None = None) -> PoseEstimate:
     """T_ij (camera i -> camera j) of two (H,W,3) float RGB frames in [0,1], from frame i's sparse depth.
 
-    sparse_i: (H,W,1) or (H,W) metres, 0 = no sample. K: (3,3) intrinsics of both frames.
+    sparse_i: (H,W,1) or (H,W) metres, 0 = no sample. K: (3,3) intrinsics of frame i; K_j: frame j's
+    (None = the same camera).
     Returns PoseEstimate(T_ij (4,4) float64, valid, qc); identity and valid=False on any failure.
     """
     if np.shape(rgb_i) != np.shape(rgb_j):
         raise InputDataError("rgb_j", f"shape {np.shape(rgb_j)} differs from rgb_i's {np.shape(rgb_i)}")
     _sparse_2d(sparse_i, *np.shape(rgb_i)[:2])  # shape check before the expensive part
     return estimate_from_features(extract_features(rgb_i, config), extract_features(rgb_j, config),
-                                  sparse_i, K, config)
+                                  sparse_i, K, config, K_j)

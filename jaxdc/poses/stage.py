@@ -11,8 +11,12 @@ with an error rather than mixing two kinds of poses in one table. The partial ta
 SAVE_EVERY_S seconds and on Ctrl-C, so an interrupted run loses at most that much work.
 
 Source "dataset" builds the same table from the dataset's own camera-to-world poses (synthetic GT,
-VOID VIO): T_ij = inv(P_j) @ P_i. With source "sift_pnp" and a dataset that has poses, every valid pair
-also records its error against them (qc reference_rotation_error_deg / reference_translation_error_m).
+VOID VIO): T_ij = inv(P_j) @ P_i. With source "sift_pnp" and a dataset that has poses, every pair that
+passes the estimator's checks also records its error against them (qc reference_rotation_error_deg /
+reference_translation_error_m, and reference_relative_error: the error as a fraction of the motion,
+`estimate.motion_relative_error` at the median sparse depth of frame i), and fails as
+"disagrees_with_reference" when that fraction exceeds `PoseConfig.max_reference_error_ratio`: an
+estimate about as far from the truth as the motion is large would teach the photometric term nonsense.
 """
 
 from __future__ import annotations
@@ -42,7 +46,7 @@ if TYPE_CHECKING:
 
 SOURCES = ("sift_pnp", "dataset")
 # Errors of an estimated pose against the dataset's own poses (NaN without them, or for source "dataset").
-REFERENCE_FIELDS = ("reference_rotation_error_deg", "reference_translation_error_m")
+REFERENCE_FIELDS = ("reference_rotation_error_deg", "reference_translation_error_m", "reference_relative_error")
 QC_FIELDS = estimate.QC_FIELDS + REFERENCE_FIELDS
 SAVE_EVERY_S = 60.0  # how often a running command writes its partial table (for resume after a crash)
 CACHE_FRAMES = 48  # frames (features + sparse depth) a worker keeps; > 2 * max |adjacent offset| + 1
@@ -131,13 +135,21 @@ class PairSolver:
         elif self.source == "dataset":
             result = self._dataset_pose(fi, fj)
         else:
-            result = estimate.estimate_from_features(fi.features, fj.features, fi.sparse, fi.K, self.pose_config)
+            result = estimate.estimate_from_features(fi.features, fj.features, fi.sparse, fi.K, self.pose_config,
+                                                     K_j=fj.K)
         qc = dict(result.qc)
         qc.update({name: float("nan") for name in REFERENCE_FIELDS})
         if self.source == "sift_pnp" and result.valid and fi.cam_to_world is not None \
                 and fj.cam_to_world is not None:
+            truth = _relative_pose(fi, fj)
             qc["reference_rotation_error_deg"], qc["reference_translation_error_m"] = \
-                estimate.pose_error(result.T_ij, _relative_pose(fi, fj))
+                estimate.pose_error(result.T_ij, truth)
+            sparse = np.asarray(fi.sparse)
+            qc["reference_relative_error"] = estimate.motion_relative_error(
+                result.T_ij, truth, float(np.median(sparse[sparse > 0])))
+            if qc["reference_relative_error"] > self.pose_config.max_reference_error_ratio:
+                failure = estimate.failed("disagrees_with_reference", qc)
+                return fi.key, fj.key, failure.T_ij, failure.valid, failure.qc
         return fi.key, fj.key, result.T_ij, result.valid, qc
 
     def _dataset_pose(self, fi: _Frame, fj: _Frame) -> estimate.PoseEstimate:
@@ -153,7 +165,7 @@ class PairSolver:
 
 
 def _relative_pose(fi: _Frame, fj: _Frame) -> np.ndarray:
-    """T_ij = inv(P_j) @ P_i from the frames' camera-to-world poses (DESIGN.md)."""
+    """T_ij = inv(P_j) @ P_i from the frames' camera-to-world poses (the README's convention)."""
     return np.linalg.inv(fj.cam_to_world) @ fi.cam_to_world
 
 

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 
+import cv2
 import numpy as np
 import pytest
+from two_cameras import other_camera_frame
 
 from jaxdc.data.sparse import sample_uniform
 from jaxdc.data.synth import render_sequence
@@ -50,6 +52,21 @@ def test_nearest_policy_gives_more_correspondences_than_dilation(scene):
                                                       PoseConfig(depth_policy=policy)).qc["num_correspondences"]
               for policy in ("nearest", "dilate")}
     assert counts["nearest"] > 1.5 * counts["dilate"], counts
+
+
+def test_frame_j_of_another_camera_is_projected_with_its_own_K(scene):
+    sequence, sparse, truth = scene
+    rgb_j, _, K_j = other_camera_frame(SEED, J + 1, J, HEIGHT, WIDTH)
+    assert K_j[0, 0] > 1.05 * sequence.K[0, 0]  # really another camera: 10 % longer focal length
+    result = estimate.estimate_relative_pose(sequence.rgb[I], rgb_j, sparse[I], sequence.K, PoseConfig(), K_j=K_j)
+    assert result.valid, result.qc["status"]
+    rotation, translation = estimate.pose_error(result.T_ij, truth)
+    assert rotation < ROT_TOL_DEG and translation < TRANS_TOL_M, (rotation, translation)
+    # Negative control: frame i's K for frame j (the same pixels) gives a pose outside the tolerance, or none
+    # (measured: a pose that passes every QC check, 1.7 deg and 43 cm off).
+    one_camera = estimate.estimate_relative_pose(sequence.rgb[I], rgb_j, sparse[I], sequence.K, PoseConfig())
+    wrong = estimate.pose_error(one_camera.T_ij, truth)
+    assert not one_camera.valid or wrong[0] > ROT_TOL_DEG or wrong[1] > TRANS_TOL_M, wrong
 
 
 def test_swapping_the_frames_gives_the_inverse(scene):
@@ -103,13 +120,24 @@ def test_degenerate_pairs_fail_cleanly(scene, case, statuses):
     assert set(estimate.QC_FIELDS) <= set(result.qc)
 
 
-def test_implausible_motion_fails_but_keeps_its_qc(scene):
+# Each QC check made to fire on the good pair by a threshold its measured value breaks (the pair passes them
+# all with the defaults: test_known_pose_is_recovered), keeping the QC that failed it.
+@pytest.mark.parametrize("threshold, status, field, breaks", [
+    (dict(max_translation_m=0.01), "implausible_translation", "translation_m", lambda v: v > 0.01),
+    (dict(max_rotation_deg=0.1), "implausible_rotation", "rotation_deg", lambda v: v > 0.1),
+    (dict(min_inlier_ratio=0.999), "low_inlier_ratio", "inlier_ratio", lambda v: v < 0.999),
+    (dict(max_median_reprojection_px=0.01), "reprojection_error", "median_reprojection_px", lambda v: v > 0.01),
+])
+def test_each_qc_check_fails_a_pair_beyond_its_threshold_and_keeps_its_qc(scene, threshold, status, field, breaks):
     sequence, sparse, truth = scene
-    config = PoseConfig(max_translation_m=0.01)
-    result = estimate.estimate_relative_pose(sequence.rgb[I], sequence.rgb[J], sparse[I], sequence.K, config)
-    assert not result.valid and result.qc["status"] == "implausible_translation"
+    result = estimate.estimate_relative_pose(sequence.rgb[I], sequence.rgb[J], sparse[I], sequence.K,
+                                             PoseConfig(**threshold))
+    assert not result.valid and result.qc["status"] == status, result.qc["status"]
     np.testing.assert_array_equal(result.T_ij, np.eye(4))
+    assert breaks(result.qc[field]), result.qc[field]
+    # the QC describes the estimate that was refused, not the identity stored in its place
     np.testing.assert_allclose(result.qc["translation_m"], np.linalg.norm(truth[:3, 3]), atol=TRANS_TOL_M)
+    np.testing.assert_allclose(result.qc["rotation_deg"], estimate.rotation_angle_deg(truth[:3, :3]), atol=ROT_TOL_DEG)
 
 
 def test_keypoint_depth_policies():
@@ -126,6 +154,36 @@ def test_keypoint_depth_policies():
     np.testing.assert_allclose(loose, [2.0, 1.0, 0.0, 2.0])  # ties go to the first sample in row-major order
     dilated = estimate.keypoint_depth(points, sparse, PoseConfig(depth_policy="dilate", dilate_size=3))
     np.testing.assert_allclose(dilated, [2.0, 3.0, 0.0, 2.0])  # at the edge the max filter takes the far side
+
+
+def test_nearest_radius_follows_the_spacing_of_the_samples_above_its_floor():
+    config = PoseConfig(nearest_radius_px=4.0, nearest_radius_spacing=0.32)
+    sparse = np.zeros((480, 640), np.float32)
+    sparse.flat[np.random.default_rng(0).choice(sparse.size, 500, replace=False)] = 3.0  # spacing 24.8 px
+    np.testing.assert_allclose(estimate.nearest_radius(sparse, config), 0.32 * np.sqrt(480 * 640 / 500), rtol=1e-6)
+    dense = np.ones((240, 320), np.float32)  # spacing 1 px: the floor
+    assert estimate.nearest_radius(dense, config) == 4.0
+    assert estimate.nearest_radius(sparse, PoseConfig(nearest_radius_spacing=0.0)) == 4.0  # fixed radius
+    # the radius is what keypoint_depth uses: a lone sample 6 px away lends its depth at ~7.9 px, not at 4 px
+    sparse[80:121, 80:121] = 0.0
+    sparse[100, 100] = 2.0
+    assert estimate.nearest_radius(sparse, config) > 6.5
+    point = np.array([[106.0, 100.0]])
+    assert estimate.keypoint_depth(point, sparse, config)[0] == 2.0
+    assert estimate.keypoint_depth(point, sparse, PoseConfig(nearest_radius_spacing=0.0))[0] == 0.0
+
+
+def test_motion_relative_error_puts_the_estimate_against_the_motion():
+    truth = np.eye(4)
+    truth[:3, 3] = [0.0, 0.0, 0.1]  # 10 cm forward, no rotation
+    np.testing.assert_allclose(estimate.motion_relative_error(truth, truth, depth_m=2.0), 0.0, atol=1e-12)
+    # the identity ("no motion") is exactly as far from the truth as the motion is large
+    np.testing.assert_allclose(estimate.motion_relative_error(np.eye(4), truth, depth_m=2.0), 1.0, rtol=1e-12)
+    turned = truth.copy()
+    turned[:3, :3] = cv2.Rodrigues(np.array([0.0, np.radians(1.0), 0.0]))[0]  # 1 deg off: 3.5 cm at 2 m
+    np.testing.assert_allclose(estimate.motion_relative_error(turned, truth, depth_m=2.0),
+                               np.radians(1.0) * 2.0 / 0.1, rtol=1e-9)
+    assert estimate.motion_relative_error(truth, np.eye(4), depth_m=2.0) == np.inf  # any error against no motion
 
 
 def test_keypoints_and_back_projection_stay_sub_pixel(scene):
@@ -150,6 +208,7 @@ def test_malformed_input_raises(scene):
         estimate.estimate_relative_pose(rgb, rgb, sparse[I][:10], sequence.K, PoseConfig())
     with pytest.raises(InputDataError, match="rgb"):
         estimate.estimate_relative_pose(rgb[..., :2], rgb[..., :2], sparse[I], sequence.K, PoseConfig())
-    for bad in (dict(depth_policy="bilinear"), dict(pnp_method="dls"), dict(min_inliers=3)):
+    for bad in (dict(depth_policy="bilinear"), dict(pnp_method="dls"), dict(min_inliers=3),
+                dict(nearest_radius_px=0.0, nearest_radius_spacing=0.0), dict(max_reference_error_ratio=0.0)):
         with pytest.raises(ValueError, match="poses."):
             estimate.validate_pose_config(dataclasses.replace(PoseConfig(), **bad))

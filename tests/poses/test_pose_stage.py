@@ -6,6 +6,7 @@ import functools
 
 import numpy as np
 import pytest
+from two_cameras import other_camera_frame
 
 from jaxdc.data.sparse import sample_uniform
 from jaxdc.data.synth import render_sequence
@@ -14,7 +15,10 @@ from jaxdc.poses import estimate, stage
 from jaxdc.poses.config import PoseConfig
 from jaxdc.poses.table import PoseTable, PoseTableMismatch
 
-FRAMES, HEIGHT, WIDTH, OFFSETS = 5, 96, 128, (-2, 2)
+FRAMES, HEIGHT, WIDTH, OFFSETS = 5, 120, 160, (-2, 2)
+# The fixture's pairs move 0.56-0.59 deg and 9-10 cm; at 120x160 the stage's errors are at most 0.25 deg and
+# 1.9 cm (measured), so these tolerances pass them, while an identity estimate (error = the motion) fails.
+ROT_TOL_DEG, TRANS_TOL_M = 0.4, 0.03
 
 
 class TinyReader:
@@ -75,18 +79,78 @@ def _assert_same(a: PoseTable, b: PoseTable) -> None:
         np.testing.assert_array_equal(a.qc[name], b.qc[name])
 
 
-def test_every_adjacent_pair_gets_an_accurate_pose(reader, table):
-    assert len(table) == len(stage.enumerate_pairs(reader)) == 6
+def _truth(reader, i: int, j: int) -> np.ndarray:
+    return np.linalg.inv(reader.sequence.cam_to_world[j]) @ reader.sequence.cam_to_world[i]
+
+
+def _assert_accurate(reader, table) -> None:
+    """Every pair valid and within the tolerances, which the identity (no motion) would not meet."""
     for i in range(FRAMES):
         for j in reader.adjacent_index(i):
             T, valid = table.lookup(reader.frame_key(i), reader.frame_key(j))
-            assert valid
-            truth = np.linalg.inv(reader.sequence.cam_to_world[j]) @ reader.sequence.cam_to_world[i]
-            np.testing.assert_allclose(T, truth, atol=0.05)  # 96x128: ~1-3 cm errors (test_pose_estimate)
+            truth = _truth(reader, i, j)
+            assert valid, (i, j, table.row(reader.frame_key(i), reader.frame_key(j))[4]["status"])
+            rotation, translation = estimate.pose_error(T.astype(np.float64), truth)
+            assert rotation < ROT_TOL_DEG and translation < TRANS_TOL_M, (i, j, rotation, translation)
+            identity = estimate.pose_error(np.eye(4), truth)
+            assert identity[0] > ROT_TOL_DEG and identity[1] > TRANS_TOL_M, identity
+
+
+def test_every_adjacent_pair_gets_an_accurate_pose(reader, table):
+    assert len(table) == len(stage.enumerate_pairs(reader)) == 6
+    _assert_accurate(reader, table)
     # the stage records each valid pair's error against the dataset's own poses
-    assert np.all(table.qc["reference_rotation_error_deg"] < 1.0)
-    assert np.all(table.qc["reference_translation_error_m"] < 0.05)
+    for frame_key, adjacent_key, T, rotation_error, translation_error in zip(
+            table.frame_keys, table.adjacent_keys, table.T, table.qc["reference_rotation_error_deg"],
+            table.qc["reference_translation_error_m"]):
+        truth = _truth(reader, int(frame_key.split("/")[1]), int(adjacent_key.split("/")[1]))
+        np.testing.assert_allclose((rotation_error, translation_error), estimate.pose_error(T, truth), rtol=1e-9)
+    assert np.all(table.qc["reference_relative_error"] < PoseConfig().max_reference_error_ratio)
     assert table.summary()["success_rate"] == 1.0
+
+
+OTHER_CAMERA = (3, 4)  # frames of the two-camera reader seen by the second camera
+
+
+class TwoCameraReader(TinyReader):
+    """TinyReader whose frames OTHER_CAMERA come from a camera with a 10 % longer focal length (its own K)."""
+
+    def __init__(self):
+        super().__init__()
+        self.other = {k: other_camera_frame(3, FRAMES, k, HEIGHT, WIDTH) for k in OTHER_CAMERA}
+        for k, (_, depth, _) in self.other.items():
+            self.sparse[k] = sample_uniform(depth, 500, np.random.default_rng(k))[..., None]
+
+    def load(self, i: int) -> dict:
+        sample = super().load(i)
+        if i in self.other:
+            sample["rgb"], _, K = self.other[i]
+            sample["K"] = K.astype(np.float32)
+        return sample
+
+
+def test_pairs_of_two_cameras_use_each_frames_own_K():
+    reader = TwoCameraReader()
+    mixed = [(i, j) for i, j in stage.enumerate_pairs(reader) if (i in OTHER_CAMERA) != (j in OTHER_CAMERA)]
+    assert len(mixed) == 4  # (1, 3), (2, 4), (3, 1), (4, 2): each with one frame of each camera
+    _assert_accurate(reader, _build(reader))
+
+
+def test_an_estimate_as_wrong_as_the_motion_is_refused_where_the_dataset_has_poses(reader, monkeypatch):
+    """The identity passes every check of the estimator (as a wrong pose at 48x64 can), but is exactly as far
+    from the dataset's poses as the motion is large: the stage refuses it, keeping the QC that shows why."""
+    def no_motion(features_i, features_j, sparse_i, K, config, K_j=None):
+        qc = {name: 1.0 for name in estimate.QC_FIELDS}
+        return estimate.PoseEstimate(np.eye(4), True, dict(qc, status="ok"))
+
+    monkeypatch.setattr(estimate, "estimate_from_features", no_motion)
+    table = _build(reader)
+    assert not table.valid.any() and set(table.status) == {"disagrees_with_reference"}
+    np.testing.assert_allclose(table.qc["reference_relative_error"], 1.0, rtol=1e-9)
+    np.testing.assert_array_equal(table.T, np.tile(np.eye(4), (len(table), 1, 1)))
+    # a ratio above 1 lets the same estimates through: the check, not something else, refused them
+    lenient = _build(reader, config=PoseConfig(max_reference_error_ratio=1.5))
+    assert lenient.valid.all()
 
 
 def test_resume_computes_only_missing_pairs(reader, table, tmp_path, monkeypatch):
