@@ -13,16 +13,15 @@ import sys
 DEFAULT_CONFIG = "configs/synthetic.py"
 
 
-def _add_config_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--config", default=DEFAULT_CONFIG, help="Python config file with get_config() "
-                   f"(default: {DEFAULT_CONFIG})")
+def _add_config_args(p: argparse.ArgumentParser, default_help: str = DEFAULT_CONFIG) -> None:
+    p.add_argument("--config", default=None, help=f"Python config file with get_config() (default: {default_help})")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                    help="override one config field, e.g. --set train.batch_size=4 (repeatable)")
 
 
-def _load_config(args):
+def _load_config(args, config: str | None = None):
     from jaxdc.config import load_config
-    return load_config(args.config, args.overrides)
+    return load_config(config or args.config or DEFAULT_CONFIG, args.overrides)
 
 
 def _int_list(text: str) -> tuple[int, ...]:
@@ -87,12 +86,17 @@ def _poses_parser(sub) -> None:
     p.add_argument("--source", choices=("sift_pnp", "dataset"), default=None,
                    help="estimate poses (sift_pnp) or take the dataset's GT/VIO poses (dataset)")
     p.add_argument("--summary", action="store_true", help="print success rate and QC of an existing table")
-    _add_config_args(p)
+    _add_config_args(p, default_help="the config named after the kind of data at --data: synthetic, void or nyu")
     p.set_defaults(run=_run_poses)
 
 
 def _run_poses(args) -> int:
-    config = _load_config(args)
+    config_name = args.config
+    if config_name is None and not args.summary:
+        from jaxdc.data.readers import detect_dataset
+        config_name = detect_dataset(args.data)  # configs/<kind>.py: the kind's adjacency and sparse settings
+        print(f"{args.data}: {config_name} data, config configs/{config_name}.py")
+    config = _load_config(args, config_name)
     from jaxdc.poses.stage import run_pose_command
     return run_pose_command(config, data=args.data, split=args.split, out=args.out,
                             workers=args.workers, source=args.source, summary_only=args.summary)
@@ -117,8 +121,12 @@ def _eval_parser(sub) -> None:
     p.add_argument("--checkpoint", action="append", default=[], required=True,
                    help="checkpoint folder (repeat for an ablation table)")
     p.add_argument("--data", required=True, help="dataset root")
+    p.add_argument("--dataset", choices=("synthetic", "void", "nyu"), default=None,
+                   help="the kind of data at --data, read with its reader (default: detected from the files)")
+    p.add_argument("--variant", default=None, metavar="NAME",
+                   help="VOID layout: evaluate the sparse lists <split>_sparse_depth_NAME.txt, e.g. features_150")
     p.add_argument("--protocol", choices=("nyu", "void", "synthetic"), default=None,
-                   help="valid-pixel range and units (default: the checkpoint's config)")
+                   help="valid-pixel range and units (default: the dataset kind's)")
     p.add_argument("--sparsity", type=_int_list, default=None, help="comma-separated test sparsities, e.g. 200,500,800")
     p.add_argument("--out", default="eval", help="output folder for results.json and tables.md")
     p.set_defaults(run=_run_eval)
@@ -127,7 +135,7 @@ def _eval_parser(sub) -> None:
 def _run_eval(args) -> int:
     from jaxdc.eval.evaluate import run_eval_command
     return run_eval_command(checkpoints=args.checkpoint, data=args.data, protocol=args.protocol,
-                            sparsity=args.sparsity, out=args.out)
+                            sparsity=args.sparsity, out=args.out, dataset=args.dataset, variant=args.variant)
 
 
 def _ablate_parser(sub) -> None:

@@ -36,3 +36,27 @@ def test_parser_lists_every_command():
     help_text = build_parser().format_help()
     for command in COMMANDS:
         assert command in help_text
+
+
+def test_poses_takes_the_config_of_the_kind_of_data_it_is_given(tmp_path, monkeypatch, capsys):
+    """Without --config, `jaxdc poses` on a VOID root uses configs/void.py (its +-10 adjacency), not the
+    synthetic default (+-2); an explicit --config still wins."""
+    import os
+
+    from jaxdc.poses import stage
+
+    seen = []
+    monkeypatch.setattr(stage, "run_pose_command", lambda config, **kwargs: seen.append(config) or 0)
+    root = tmp_path / "void_500"
+    root.mkdir()
+    (root / "train_image.txt").write_text("data/s/image/0.png\n")  # the VOID layout: lists, no variant lists
+    assert main(["poses", "--data", str(root)]) == 0
+    assert seen[-1].data.dataset == "void" and seen[-1].data.adjacent_offsets == (-10, 10)
+    assert "void data, config configs/void.py" in capsys.readouterr().out
+    assert main(["poses", "--data", str(root), "--config", "synthetic"]) == 0
+    assert seen[-1].data.dataset == "synthetic" and seen[-1].data.adjacent_offsets == (-2, 2)
+    os.remove(root / "train_image.txt")
+    with pytest.raises(SystemExit) as exit_info:  # nothing to tell the kind by: a one-line error, exit 1
+        main(["poses", "--data", str(root)])
+    assert exit_info.value.code == 1 and "cannot tell the dataset kind" in capsys.readouterr().err
+    assert len(seen) == 2  # the refused call never reached the pose stage

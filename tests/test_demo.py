@@ -3,6 +3,8 @@
 
 import json
 import math
+import re
+import shutil
 
 import cv2
 import numpy as np
@@ -10,9 +12,13 @@ import pytest
 
 from jaxdc.cli import main
 from jaxdc.errors import InputDataError
-from jaxdc.eval.complete import complete_command
+from jaxdc.data.io import read_depth, read_intrinsics, read_rgb
+from jaxdc.eval.complete import complete_command, complete_depth
+from jaxdc.eval.evaluate import make_forward
 from jaxdc.eval.demo import run_demo
 from jaxdc.eval.pointcloud import read_ply
+from jaxdc.train.checkpoint import load_model
+from jaxdc.train.state import build_model
 
 ROWS = ("| Nearest fill |", "| Linear interpolation |", "| Morphological fill (Ku et al.) |",
         "| Scaffold (the network's input interpolation) |", "| Ours D0 (no propagation) |", "| Ours |")
@@ -53,6 +59,42 @@ def test_eval_command_reproduces_the_demo_numbers(demo, tmp_path):
     assert (tmp_path / "tables.md").read_text().count("| Ours |") == 1
 
 
+def _void_layout_copy(root, out):
+    """The demo's data as a user's own VOID-layout folder: the plain lists only, no sparse-variant lists."""
+    def variant_lists(folder, names):
+        return [n for n in names if re.fullmatch(r"\w+_(sparse_depth|validity_map)_\w+\.txt", n)]
+
+    shutil.copytree(root, out, ignore=variant_lists)
+    return out
+
+
+def test_eval_reads_the_data_with_the_reader_of_its_kind(demo, tmp_path, capsys):
+    out, _ = demo
+    synthetic = out / "synthetic"
+    # A synthetic-trained checkpoint on a plain VOID-layout root: read as VOID data, on its own sparse points.
+    mine = _void_layout_copy(synthetic, tmp_path / "mine")
+    assert main(["eval", "--checkpoint", str(out / "run"), "--data", str(mine), "--out", str(tmp_path / "a")]) == 0
+    record = json.loads((tmp_path / "a" / "results.json").read_text())
+    assert record["dataset"] == "void" and record["sparsities"] == [""] and record["protocol"]["name"] == "void"
+    assert all(entry["num_images"] == 6 for entry in record["results"])
+    # --variant picks the lists of one sparse variant of the root
+    assert main(["eval", "--checkpoint", str(out / "run"), "--data", str(synthetic), "--variant", "features_150",
+                 "--out", str(tmp_path / "b")]) == 0
+    record = json.loads((tmp_path / "b" / "results.json").read_text())
+    assert record["dataset"] == "synthetic" and record["sparsities"] == ["features_150"]
+    assert "sparse variant features_150" in (tmp_path / "b" / "tables.md").read_text()
+    capsys.readouterr()
+    for argv, code, message in (
+            (["--data", str(mine), "--variant", "features_150"], 1, "no variant lists, only the plain"),
+            (["--data", str(synthetic), "--variant", "features_40"], 1, "this root has the variants features_150, "),
+            (["--data", str(synthetic), "--variant", "features_150", "--sparsity", "200"], 2, "not both"),
+            (["--data", str(synthetic), "--dataset", "nyu"], 1, "NYU split folder not found"),
+            (["--data", str(tmp_path)], 1, "cannot tell the dataset kind")):
+        with pytest.raises(SystemExit) as exit_info:
+            main(["eval", "--checkpoint", str(out / "run"), "--out", str(tmp_path / "c")] + argv)
+        assert exit_info.value.code == code and message in capsys.readouterr().err, argv
+
+
 def test_complete_writes_depth_png_colour_map_and_point_cloud(demo, tmp_path, capsys):
     out, _ = demo
     frame = out / "synthetic" / "data" / "scene_001"
@@ -64,6 +106,14 @@ def test_complete_writes_depth_png_colour_map_and_point_cloud(demo, tmp_path, ca
     valid = gt > 0
     # metres x 256 like the input: the prediction is within a factor 2 of the truth almost everywhere.
     assert np.mean(np.abs(np.log(np.maximum(depth[valid], 1) / gt[valid])) < math.log(2)) > 0.9
+    # That alone an untrained network passes (its D0 starts at the scaffold): the file must hold this
+    # checkpoint's prediction (to the PNG's rounding), which differs from the untrained network's.
+    image, sparse_m, K = read_rgb(str(rgb)), read_depth(str(sparse)), read_intrinsics(str(frame / "K.txt"))
+    model, config = load_model(str(out / "run"))
+    trained = np.round(complete_depth(make_forward(model), image, sparse_m, K) * 256)
+    untrained = np.round(complete_depth(make_forward(build_model(config)), image, sparse_m, K) * 256)
+    np.testing.assert_allclose(depth, trained, rtol=0, atol=1)
+    assert np.abs(untrained - depth).max() > 4, np.abs(untrained - depth).max()  # well beyond that rounding
     assert cv2.imread(str(tmp_path / "depth_colour.png")).shape == gt.shape + (3,)
     points, colours = read_ply(tmp_path / "cloud.ply")
     assert points.shape == (gt.size, 3) and colours.shape == (gt.size, 3)

@@ -152,14 +152,24 @@ def load_pose_table(data: DataConfig, reader):
     path = data.pose_table or os.path.join(data.root, f"poses_{data.train_split}.npz")
     if not os.path.isfile(path):
         raise InputDataError(path, "pose table not found: run `jaxdc poses` first, or set data.pose_table")
-    from jaxdc.poses.table import DatasetId, PoseTable  # here: the data layer needs poses only for training
+    # here: the data layer needs poses only for training
+    from jaxdc.poses.table import DatasetId, MissingPoseError, PoseTable, PoseTableMismatch
 
     keys = [reader.frame_key(i) for i in range(len(reader))]
     variant = data.sparse_variant if data.dataset in ("synthetic", "void") else ""
     table = PoseTable.load(path, expect_dataset=DatasetId.of(reader.root, data.train_split, keys, variant))
-    for i in range(len(reader)):
-        for j in reader.adjacent_index(i):
-            table.lookup(keys[i], keys[j])  # raises MissingPoseError (an InputDataError) naming the pair
+    try:
+        for i in range(len(reader)):
+            for j in reader.adjacent_index(i):
+                table.lookup(keys[i], keys[j])  # raises MissingPoseError (an InputDataError) naming the pair
+    except MissingPoseError as missing:
+        offsets = table.settings.get("adjacent_offsets")
+        if offsets is None or [int(o) for o in offsets] == [int(o) for o in data.adjacent_offsets]:
+            raise
+        raise PoseTableMismatch(path, f"{missing.problem}: the table was made for adjacent offsets {tuple(offsets)}, "
+                                      f"training uses data.adjacent_offsets = {tuple(data.adjacent_offsets)}; "
+                                      "recompute it with `jaxdc poses` and the training config, or set "
+                                      f"data.adjacent_offsets={tuple(offsets)}") from None
     return table
 
 
@@ -232,16 +242,18 @@ def make_eval_batches(config, root: str | os.PathLike | None, split: str,
                       sparsity: int | str | None) -> EvalBatches:
     """Eval batches of `split` under `root` (None = config.data.root) at one sparsity (module docstring).
 
-    sparsity: NYU: number of uniform samples (None = data.num_sparse); VOID: the density (selects the
-    sibling folder void_<N>; None = root as given); synthetic: an int N = variant uniform_<N>, a str =
-    the variant name (e.g. "features_150"), None = data.sparse_variant ("" = the plain sparse list).
+    sparsity: NYU: number of uniform samples (None = data.num_sparse); VOID: an int N = the density (selects
+    the sibling folder void_<N>), None = root as given; synthetic: an int N = variant uniform_<N>, None =
+    data.sparse_variant. For both VOID-layout kinds a str names the variant lists to read ("features_150";
+    "" = the plain sparse list).
     """
     data = config.data
     root = os.fspath(root if root is not None else data.root)
-    if data.dataset == "void":
+    if data.dataset == "void" and not isinstance(sparsity, str):
         root = _void_density_root(root, sparsity)
     variant = f"uniform_{sparsity}" if isinstance(sparsity, int) else sparsity
-    reader = open_reader(data, split, root, adjacent_offsets=(),
-                         sparse_variant=variant if data.dataset == "synthetic" else "",
+    if data.dataset == "void" and not isinstance(sparsity, str):
+        variant = ""  # the density folder's own lists
+    reader = open_reader(data, split, root, adjacent_offsets=(), sparse_variant=variant,
                          num_sparse=sparsity if isinstance(sparsity, int) else None, seed=config.eval.seed)
     return EvalBatches(reader, data)

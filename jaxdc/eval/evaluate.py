@@ -1,7 +1,8 @@
 """`jaxdc eval`: trained networks, their initial depth D0 and the classical baselines on one test split.
 
-For each test sparsity every method sees the same batches from `jaxdc.data.pipeline.make_eval_batches`
-(built from the first checkpoint's config), whose sparse draws are seeded per image
+The data is read with the reader of its own kind (detected from the root's files, or named), not the
+one the networks were trained on. For each test sparsity every method sees the same batches from
+`jaxdc.data.pipeline.make_eval_batches` (built from the first checkpoint's config), whose sparse draws are seeded per image
 (`EvalConfig.seed`, image index) or fixed by the dataset's files, so two evaluations give identical
 numbers. The network runs jitted with one fixed batch shape (`data.eval_batch_size`): the pipeline
 pads the last batch with rows of index -1, which are not scored.
@@ -19,13 +20,14 @@ import dataclasses
 import functools
 import json
 import os
+import re
 from typing import Any, Callable, Iterable
 
 import jax
 import numpy as np
 from flax import nnx
 
-from jaxdc.config import Config, config_to_dict
+from jaxdc.config import Config, ConfigError, config_to_dict
 from jaxdc.errors import InputDataError
 from jaxdc.eval.baselines import BASELINE_LABELS, BASELINES
 from jaxdc.eval.metrics import MetricAccumulator, Protocol, get_protocol
@@ -130,24 +132,49 @@ def evaluate_batches(batches: Iterable[dict[str, np.ndarray]], networks: list[Ne
 
 
 def evaluate_networks(networks: list[Network], data: str, protocol: str | None = None,
-                      sparsity: tuple[int, ...] | None = None, split: str | None = None) -> dict[str, Any]:
+                      sparsity: tuple[int, ...] | None = None, split: str | None = None,
+                      dataset: str | None = None, variant: str | None = None) -> dict[str, Any]:
     """Evaluates networks and baselines on `data` at each sparsity; returns the results record.
 
-    protocol, sparsity and split default to the first network's `config.eval`.
-    The record (JSON-ready) holds the settings, one entry per (sparsity, method) with its metrics
-    and image count, and the tables.
+    dataset: the kind of the data ("synthetic", "void", "nyu"), read with its reader whatever the networks
+    were trained on; None = detected from the files at `data` (`jaxdc.data.readers.detect_dataset`).
+    protocol: None = the first network's `config.eval.protocol` on data of its training kind, else the
+    dataset kind's own. sparsity and split default to the first network's
+    `config.eval`; a VOID root that is not a void_<N> density folder is evaluated on its own sparse
+    points unless a sparsity is given. variant (VOID layout only): evaluate the lists of that sparse
+    variant instead of a number of points. The record (JSON-ready) holds the settings, one entry per
+    (sparsity, method) with its metrics and image count, and the tables.
     """
     if not networks:
         raise InputDataError("checkpoints", "nothing to evaluate: no checkpoint given")
     from jaxdc.data.pipeline import make_eval_batches
+    from jaxdc.data.readers import DATASET_KINDS, VOID_LAYOUT_KINDS, check_sparse_variant, detect_dataset
 
+    kind = dataset or detect_dataset(data)
+    if kind not in DATASET_KINDS:
+        raise ConfigError(f"dataset {kind!r}: expected one of {DATASET_KINDS}")
     first = networks[0].config
-    protocol_ = get_protocol(protocol or first.eval.protocol)
-    sparsities = tuple(sparsity or first.eval.sparsity)
+    config = dataclasses.replace(first, data=dataclasses.replace(first.data, dataset=kind))
+    # the config's protocol where the data is of the kind it trained on, else the data kind's own
+    protocol_ = get_protocol(protocol or (first.eval.protocol if kind == first.data.dataset else kind))
     split = split or first.eval.split
+    if variant is not None:
+        if sparsity:
+            raise ConfigError("give a sparsity or a sparse variant, not both")
+        if kind not in VOID_LAYOUT_KINDS:
+            raise ConfigError(f"a sparse variant ({variant!r}) names VOID-layout lists; {kind} draws its points: "
+                              "give a sparsity instead")
+        check_sparse_variant(data, split, variant)
+        sparsities = (variant,)
+    elif sparsity:
+        sparsities = tuple(sparsity)
+    elif kind == "void" and not _is_void_density_folder(data):
+        sparsities = ("",)  # the root's own sparse lists: a VOID-layout folder of the user's, not the release's
+    else:
+        sparsities = tuple(first.eval.sparsity)
     entries = []
     for points in sparsities:
-        batches = make_eval_batches(first, data, split, points)
+        batches = make_eval_batches(config, data, split, points)
         for label, acc in evaluate_batches(batches, networks, protocol_).items():
             net = next((n for n in networks if label in (n.label, n.label + D0_SUFFIX)), None)
             entries.append({
@@ -159,7 +186,7 @@ def evaluate_networks(networks: list[Network], data: str, protocol: str | None =
                 "metrics": acc.mean(),
             })
     record = {
-        "data": os.fspath(data), "split": split, "protocol": dataclasses.asdict(protocol_),
+        "data": os.fspath(data), "dataset": kind, "split": split, "protocol": dataclasses.asdict(protocol_),
         "sparsities": list(sparsities),
         "networks": [{"label": n.label, "checkpoint": n.checkpoint, "flags": n.flags(),
                       "config": config_to_dict(n.config)} for n in networks],
@@ -167,6 +194,10 @@ def evaluate_networks(networks: list[Network], data: str, protocol: str | None =
     }
     record["tables"] = [t.to_dict() for t in build_tables(record)]
     return record
+
+
+def _is_void_density_folder(root: str) -> bool:
+    return re.fullmatch(r"void_\d+", os.path.basename(os.path.normpath(os.path.abspath(root)))) is not None
 
 
 def build_tables(record: dict[str, Any], dataset: str | None = None) -> list[Table]:
@@ -223,9 +254,11 @@ def load_networks(checkpoints: list[str]) -> list[Network]:
 
 
 def run_eval_command(checkpoints: list[str], data: str, protocol: str | None = None,
-                     sparsity: tuple[int, ...] | None = None, out: str = "eval") -> int:
+                     sparsity: tuple[int, ...] | None = None, out: str = "eval", dataset: str | None = None,
+                     variant: str | None = None) -> int:
     """The `jaxdc eval` command: evaluate, write results.json + tables.md, print the tables."""
-    record = evaluate_networks(load_networks(checkpoints), data, protocol, sparsity)
+    record = evaluate_networks(load_networks(checkpoints), data, protocol, sparsity, dataset=dataset,
+                               variant=variant)
     json_path, md_path = write_results(record, out)
     with open(md_path) as f:
         print(f.read())

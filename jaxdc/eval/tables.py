@@ -79,22 +79,29 @@ def _caption(protocol: Protocol, num_images: int, detail: str) -> str:
     return f"{num_images} test images; {detail}; {protocol.describe()}."
 
 
-def comparison_table(entries: list[dict], protocol: Protocol, num_images: int, sparsity: int,
+def sparsity_words(sparsity: int | str) -> str:
+    """A test sparsity in words: N points, a VOID-layout sparse variant (str), or the dataset's own lists ("")."""
+    if isinstance(sparsity, str):
+        return f"sparse variant {sparsity}" if sparsity else "the dataset's sparse points"
+    return f"{sparsity} sparse points"
+
+
+def comparison_table(entries: list[dict], protocol: Protocol, num_images: int, sparsity: int | str,
                      dataset: str) -> Table:
     """Paper Table 1/2 layout.
 
     Args:
       entries: dicts with `method` (row label), `type` (e.g. "U" self-supervised, "classical") and
         `metrics` ({name: value} for every name in METRIC_NAMES).
-      protocol, num_images, sparsity (sparse points per test image), dataset: stated in the caption.
+      protocol, num_images, sparsity (`sparsity_words`), dataset: stated in the caption.
     """
     rows = [((e["method"], e["type"]), e["metrics"]) for e in entries]
-    return Table("comparison", f"Comparison on {dataset}, {sparsity} sparse points",
-                 _caption(protocol, num_images, f"{sparsity} sparse points per image"),
+    return Table("comparison", f"Comparison on {dataset}, {sparsity_words(sparsity)}",
+                 _caption(protocol, num_images, f"{sparsity_words(sparsity)} per image"),
                  ("Method", "Type"), rows, protocol, num_images)
 
 
-def ablation_table(entries: list[dict], protocol: Protocol, num_images: int, sparsity: int,
+def ablation_table(entries: list[dict], protocol: Protocol, num_images: int, sparsity: int | str,
                    dataset: str) -> Table:
     """Paper Table 3/4 layout.
 
@@ -107,8 +114,8 @@ def ablation_table(entries: list[dict], protocol: Protocol, num_images: int, spa
 
     rows = [((e["method"], tick(e, "attention"), tick(e, "perception_3d"), tick(e, "geometry_consistency")),
              e["metrics"]) for e in entries]
-    return Table("ablation", f"Ablation on {dataset}, {sparsity} sparse points",
-                 _caption(protocol, num_images, f"{sparsity} sparse points per image; {TICK} = component on"),
+    return Table("ablation", f"Ablation on {dataset}, {sparsity_words(sparsity)}",
+                 _caption(protocol, num_images, f"{sparsity_words(sparsity)} per image; {TICK} = component on"),
                  ("Method", "Attention", "3-D perception", "Geometry consistency"), rows, protocol, num_images)
 
 

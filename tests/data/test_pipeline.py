@@ -152,6 +152,25 @@ def test_real_pose_table_is_joined_and_checked(void_root):
     np.testing.assert_allclose(batch["pose"][0, 1], T if valid else np.eye(4), atol=1e-6)
 
 
+def test_a_table_of_other_offsets_is_refused_naming_both(void_root):
+    from jaxdc.poses.table import DatasetId, PoseTable, PoseTableMismatch
+
+    path = f"{void_root}/poses_train_offsets.npz"
+    table_reader = VoidDataset(void_root, "train", (-2, 2))  # the table: pairs two frames apart
+    fake = FakePoses(table_reader)
+    pairs = sorted({(table_reader.frame_key(i), table_reader.frame_key(j)) for i in range(len(table_reader))
+                    for j in table_reader.adjacent_index(i)})
+    keys = [table_reader.frame_key(i) for i in range(len(table_reader))]
+    PoseTable.from_rows(DatasetId.of(void_root, "train", keys), {"adjacent_offsets": [-2, 2]}, [],
+                        [(a, b, *fake.lookup(a, b), {"status": "ok"}) for a, b in pairs]).save(path)
+    config = make_config(void_root, pose_table=path)  # training pairs neighbours: offsets (-1, 1)
+    with pytest.raises(PoseTableMismatch, match=r"no pose for frame .*made for adjacent offsets \(-2, 2\), "
+                                                r"training uses data.adjacent_offsets = \(-1, 1\)"):
+        pipeline.make_train_iterator(config)
+    # the same offsets in the config: the table serves
+    assert next(pipeline.make_train_iterator(make_config(void_root, pose_table=path, adjacent_offsets=(-2, 2))))
+
+
 def test_adjacent_frame_with_other_intrinsics_is_refused(tmp_path, write_void_release):
     root, _ = write_void_release(tmp_path)
     np.savetxt(f"{root}/data/seqA/K2.txt", [[30.0, 0, 3.4], [0, 30.0, 2.5], [0, 0, 1]])
