@@ -34,8 +34,9 @@ def test_overrides_parse_by_field_type_and_do_not_mutate():
     assert config.data.adjacent_offsets == (-1, 1)
     assert config.data.root == "/tmp/x"
     assert config.name == "abc"
-    assert base.train.batch_size != 2 or base == config  # the input is never mutated
-    assert base.model.attention is True
+    # the input is never mutated: it still equals a freshly loaded config, which the result does not
+    assert base == load_config("synthetic") and config != base
+    assert base.train.batch_size == 4 and base.model.attention is True and base.data.root == "data/synthetic"
 
 
 @pytest.mark.parametrize("override, message", [

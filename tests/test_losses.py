@@ -220,3 +220,31 @@ def test_total_loss_valid_pose_fraction_and_gradient_finite_without_valid_pose()
     grad = jax.jit(jax.grad(lambda d: total_loss({"d0": outputs["d0"], "depths": d}, batch, SMALL)[0]))(
         jnp.asarray(outputs["depths"]))
     assert np.all(np.isfinite(np.asarray(grad)))
+
+
+def test_every_loss_term_is_the_same_jitted_and_eager():
+    """The train step runs the losses under jit, the by-hand tests above partly eagerly: both must agree.
+    Tolerance 1e-5 relative: XLA may fuse and reorder float32 sums under jit (~1e-7 relative per term);
+    a wrong term differs by O(1). Smallest shapes (one image, one adjacent frame, one scale, one step):
+    eager dispatch compiles every primitive on its own, seconds for the warp."""
+    batch, outputs = _random_batch(seed=2, batch=1, adjacent=1), _outputs(batch_size=1, steps=1, seed=3)
+    config = dataclasses.replace(SMALL, photometric_scales=1, d0_weight=0.0)
+    depth = outputs["depths"][-1]
+    photometric_args = (depth, batch["rgb"], batch["rgb_adj"], batch["sparse"], batch["K"], batch["pose"],
+                        batch["pose_valid"])
+    eager = {"sparse_mse": sparse_mse(depth, batch["sparse"]), "smoothness": smoothness_loss(depth),
+             "photometric": photometric_loss(*photometric_args, config=config)}
+    jitted = {"sparse_mse": jax.jit(sparse_mse)(depth, batch["sparse"]), "smoothness": jax.jit(smoothness_loss)(depth),
+              "photometric": _photometric_jit(*photometric_args, config=config)}
+    for name, value in eager.items():
+        assert np.isfinite(value) and float(value) > 0, name
+        np.testing.assert_allclose(jitted[name], value, rtol=1e-5, err_msg=name)
+    # the jitted total (vmapped over the steps) is Eq. 12 of the eager terms
+    loss, metrics = _total_jit(outputs, batch, config=config)
+    for name, value in eager.items():
+        np.testing.assert_allclose(metrics[name], value, rtol=1e-5, err_msg=name)
+    eq12 = eager["sparse_mse"] + 0.1 * eager["photometric"] + 0.1 * eager["smoothness"]
+    np.testing.assert_allclose(loss, eq12, rtol=1e-5)
+    # every term is far from the others, so a swapped or missing term would fail these comparisons
+    values = sorted(float(v) for v in eager.values())
+    assert all(b > 1.5 * a for a, b in zip(values, values[1:])), values
