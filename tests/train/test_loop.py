@@ -14,7 +14,7 @@ from flax import nnx
 from jaxdc.config import ConfigError, config_from_dict
 from jaxdc.train import loop
 from jaxdc.train.checkpoint import load_model
-from jaxdc.train.step import step_inputs
+from jaxdc.train.step import optimizer_and_step, step_inputs
 
 
 class Killed(Exception):
@@ -91,6 +91,22 @@ def test_load_model_accepts_workdir_checkpoints_folder_and_step_folder(runs):
             np.testing.assert_array_equal(a, b)
     step_2, _ = load_model(os.path.join(workdir, "checkpoints", "2"))
     assert any(not np.array_equal(a, b) for a, b in zip(variables(latest), variables(step_2)))
+
+
+def test_a_resumed_state_shares_the_compilation_of_a_fresh_one(runs):
+    """The `runs` fixture trains from a fresh state and from a restored one through the one shared step of
+    these settings: one cache entry, whatever other test module ran before. A restored array that came back
+    uncommitted, on another device or with another dtype would be a second entry, i.e. a recompilation
+    on every resume."""
+    config = tiny_config(runs["root"], runs["full_dir"])
+    _, train_step = optimizer_and_step(config.train, runs["full"]["steps_per_epoch"], config.loss)
+    assert runs["resumed"]["start_step"] == 2  # the resumed run did run steps, from a restored state
+    assert train_step._cache_size() == 1
+    # the count does see such a difference: an uncommitted and a committed argument are two entries
+    probe = jax.jit(lambda x: x + 1)
+    probe(np.ones(3, np.float32))
+    probe(jax.device_put(np.ones(3, np.float32), jax.local_devices()[0]))
+    assert probe._cache_size() == 2
 
 
 def test_fresh_run_refuses_a_workdir_with_checkpoints(runs):

@@ -58,6 +58,7 @@ def test_steps_lower_the_loss_and_compile_once(setup):
         losses.append(float(metrics["loss"]))
     assert losses[-1] < 0.85 * losses[0], losses
     assert train_step._cache_size() == 1  # eight steps (and the other tests' steps), one compilation
+    # (a resumed state's share of it: test_loop.py)
 
 
 def test_non_finite_batch_skips_the_update_and_is_counted(setup):
