@@ -4,7 +4,7 @@ Keypoints of frame i get a depth from frame i's sparse map (`PoseConfig.depth_po
 back-projected with frame i's K, at their sub-pixel positions, to 3-D points in camera i. Their SIFT
 matches in frame j are 2-D points of camera j, so PnP projects with frame j's K. PnP on these 3-D/2-D
 pairs returns the rigid motion that takes camera-i coordinates to camera-j coordinates, which is exactly
-T_ij (the README's convention); nothing is inverted afterwards.
+T_ij (docs/conventions.md); nothing is inverted afterwards.
 
 Solver: `cv2.solvePnPRansac` with EPnP (default) as the minimal solver and an explicit inlier threshold,
 iteration count and confidence; OpenCV re-fits the winning hypothesis on all its inliers, then
