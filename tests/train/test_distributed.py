@@ -18,23 +18,24 @@ import pytest
 
 from tiny_setup import replace_train, tiny_config
 
-STEPS, RESUME_AT = 4, 2  # steps of the 2-device run; its checkpoint, restored for the resumed run
-SGD_LEARNING_RATE = 2e-3  # moves the parameters by ~0.04 in 4 steps (loss 6.7 -> 1.3), far beyond the tolerance
+STEPS, RESUME_AT = 5, 2  # steps of the 2-device run; its checkpoint, restored for the resumed run
+# The first step's metrics come from one forward and backward pass before any update: the two runs differ
+# only in the order of float32 sums (~1e-7 relative), so a wrong batch split or gradient shows at once.
+FIRST_STEP_RTOL = 1e-5
+# After that, Adam: its first updates are lr * sign(gradient) for every parameter, so a parameter whose
+# float32 gradient is summation noise (the L1 photometric and smoothness terms have many near-zero parts)
+# steps by +-lr differently in the two runs, and the runs drift apart. Measured over 6 steps: every metric
+# within 1.5e-3 relative. A trajectory one update behind misses this tolerance (checked in the test).
+TRAJECTORY_RTOL = 1e-2
 
 
 def small_config(root: str, workdir: str):
-    """`tiny_config` with the smallest network (one encoder block per stage, T = 1, 2-layer MLPs), one
-    photometric scale, and only the sparse term in the gradient.
-
-    The photometric and smoothness terms are still computed (and compared, as metrics) but weighted 0:
-    they are L1 terms whose float32 gradients at a freshly initialised, nearly flat depth are dominated
-    by rounding (sign(x) at x ~ 0; the float32 gradient of the smoothness term is ~20 % off its float64
-    value there, on one device), so no float32 run, however parallelised, reproduces them to 1e-5.
-    """
+    """`tiny_config` with the smallest network (one encoder block per stage, 2-layer MLPs) but two
+    propagation steps and every loss term (sparse, photometric at two scales, smoothness) weighted as
+    in training."""
     config = tiny_config(root, workdir)
     return dataclasses.replace(
-        config, model=dataclasses.replace(config.model, encoder_depth=10, propagation_steps=1, mlp_layers=2),
-        loss=dataclasses.replace(config.loss, photometric_scales=1, gamma_photometric=0.0, gamma_smoothness=0.0))
+        config, model=dataclasses.replace(config.model, encoder_depth=10, propagation_steps=2, mlp_layers=2))
 
 
 def initial_network(config):
@@ -125,7 +126,7 @@ def two_device_run(dataset_root, tmp_path_factory):
     out = tmp_path_factory.mktemp("distributed")
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
     result = subprocess.run([sys.executable, os.path.abspath(__file__), dataset_root, str(out)], env=env,
-                            capture_output=True, text=True, timeout=300)
+                            capture_output=True, text=True, timeout=450)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     with open(out / "summary.json") as f:
         summary = json.load(f)
@@ -138,18 +139,18 @@ def metric_table(records: list[dict]) -> dict:
 
 
 def test_two_device_run_matches_one_device_run(two_device_run):
-    summary, params = two_device_run
+    summary, _ = two_device_run
     assert summary["devices"] == 2 and summary["batch_devices"] == 2 and summary["state_replicated"]
     one, two = metric_table(summary["metrics_one"]), metric_table(summary["metrics_two"])
-    assert set(one) == set(two) and {"loss", "photometric", "smoothness", "grad_norm"} <= set(one)
-    for key in one:  # every loss term (also the 0-weighted ones), coverage, gradient norm, per step
-        np.testing.assert_allclose(two[key], one[key], rtol=1e-5, atol=1e-7, err_msg=key)
-    assert one["loss"][-1] < one["loss"][0]
-    references = sorted(k for k in params if k.startswith("one/"))
-    moved = max(np.abs(params[k] - params[k.replace("one/", "initial/")]).max() for k in references)
-    assert moved > 1e-2  # training moved the parameters far beyond the tolerance below
-    for key in references:
-        np.testing.assert_allclose(params[key.replace("one/", "two/")], params[key], atol=1e-5, rtol=0, err_msg=key)
+    assert set(one) == set(two) and {"loss", "sparse_mse", "photometric", "smoothness", "grad_norm"} <= set(one)
+    assert np.all(one["photometric"] > 0) and np.all(one["smoothness"] > 0)  # every term takes part
+    for key in one:  # every loss term, coverage, gradient norm
+        np.testing.assert_allclose(two[key][0], one[key][0], rtol=FIRST_STEP_RTOL, atol=1e-7, err_msg=key)
+        np.testing.assert_allclose(two[key], one[key], rtol=TRAJECTORY_RTOL, atol=1e-7, err_msg=key)
+    assert one["loss"][-1] < 0.7 * one["loss"][0]  # Adam trains: the trajectory is not flat
+    # A run one update behind (or ahead) fails the trajectory tolerance: it can tell the steps apart.
+    lagging = np.abs(one["loss"][1:] - one["loss"][:-1]) > TRAJECTORY_RTOL * np.abs(one["loss"][:-1])
+    assert lagging.any(), one["loss"]
 
 
 def test_two_device_resume_matches_uninterrupted(two_device_run):
@@ -164,12 +165,17 @@ def test_two_device_resume_matches_uninterrupted(two_device_run):
 
 
 def test_jaxdc_train_runs_data_parallel(two_device_run):
-    """`loop.train` on 2 devices: the sharded step (compiled once), metric lines, checkpoint; its first
-    loss (before any update, so optimiser-independent) is the one-device run's."""
+    """`loop.train` on 2 devices: the sharded step (compiled once), metric lines, checkpoint; with the same
+    optimiser and data as the one-device run, its steps are that run's steps."""
     summary, _ = two_device_run
-    assert summary["loop_compilations"] == 1
+    # one compilation for the fresh, the restored and `jaxdc train`'s states on the mesh
+    assert summary["loop_shares_step"] and summary["loop_compilations"] == 1
     assert [line["step"] for line in summary["loop_lines"]] == [1, 2] and summary["loop_checkpoints"] == ["2"]
-    np.testing.assert_allclose(summary["loop_lines"][0]["loss"], summary["metrics_one"][0]["loss"], rtol=1e-5)
+    one = metric_table(summary["metrics_one"])
+    for key in ("loss", "sparse_mse", "photometric", "smoothness", "grad_norm"):
+        lines = np.array([line[key] for line in summary["loop_lines"]])
+        np.testing.assert_allclose(lines[0], one[key][0], rtol=FIRST_STEP_RTOL, err_msg=key)
+        np.testing.assert_allclose(lines, one[key][:2], rtol=TRAJECTORY_RTOL, err_msg=key)
 
 
 def test_two_device_indivisible_batch_is_refused(two_device_run):
@@ -180,25 +186,25 @@ def test_two_device_indivisible_batch_is_refused(two_device_run):
 
 
 def main(root: str, out: str) -> None:
-    """The 2-device side (run with 2 host devices): the same 4 steps on one device with the plain jitted
-    step and on the mesh with the sharded step (checkpointed after step 2), the resumed steps 3-4, a
-    2-step `loop.train`, and a global batch of 3 offered to `place_batch` and to `loop.train`."""
+    """The 2-device side (run with 2 host devices): the same STEPS steps on one device with the plain jitted
+    step and on the mesh with the sharded step (checkpointed after step RESUME_AT), the resumed steps, a
+    2-step `loop.train`, and a global batch of 3 offered to `place_batch` and to `loop.train`. The
+    optimiser is training's own (`make_optimizer`: Adam on the config's schedule)."""
     import jax
-    import optax
 
     from jaxdc.config import ConfigError
     from jaxdc.data.pipeline import make_train_iterator, steps_per_epoch
     from jaxdc.train import distributed, loop
     from jaxdc.train.checkpoint import Checkpointer
     from jaxdc.train.state import create_train_state
-    from jaxdc.train.step import make_train_step, optimizer_and_step, step_inputs
+    from jaxdc.train.step import optimizer_and_step, step_inputs
 
     config = small_config(root, os.path.join(out, "run"))
-    # Plain SGD: Adam's first steps are ~lr * sign(gradient), which hides gradient errors and turns
-    # summation-order noise in near-zero gradients into lr-sized parameter differences.
-    optimizer = optax.inject_hyperparams(optax.sgd)(learning_rate=SGD_LEARNING_RATE)
+    # The very optimiser and compiled steps `loop.train` takes below (shared within the process), so the
+    # 2-step `jaxdc train` adds no compilation and its cache count covers the runs here too.
+    optimizer, one_device_step = optimizer_and_step(config.train, steps_per_epoch(config), config.loss)
     mesh = distributed.make_data_mesh()
-    sharded_step = distributed.make_sharded_train_step(optimizer, config.loss, mesh)
+    sharded_step = distributed.sharded_train_step(optimizer, config.loss, mesh)
     initial = jax.device_get(create_train_state(initial_network(config), optimizer, config.seed))
 
     def run(state, step, iterator, steps, place, checkpointer=None):
@@ -210,7 +216,7 @@ def main(root: str, out: str) -> None:
                 checkpointer.save(state, iterator, config)
         return state, records
 
-    one, metrics_one = run(jax.device_put(initial, jax.devices()[0]), make_train_step(optimizer, config.loss),
+    one, metrics_one = run(jax.device_put(initial, jax.devices()[0]), one_device_step,
                            make_train_iterator(config), STEPS, place=lambda batch: batch)
     checkpointer = Checkpointer(os.path.join(out, "checkpoints"), max_to_keep=2)
     place = functools.partial(distributed.place_batch, mesh=mesh)
@@ -243,7 +249,7 @@ def main(root: str, out: str) -> None:
         except ConfigError as error:
             refusals.append(str(error))
     leaves = {name: jax.tree.leaves(jax.device_get(state.params)) for name, state in
-              (("initial", initial), ("one", one), ("two", two), ("resumed", resumed))}
+              (("two", two), ("resumed", resumed))}
     np.savez(os.path.join(out, "params.npz"),
              **{f"{name}/{i}": leaf for name, values in leaves.items() for i, leaf in enumerate(values)})
     with open(os.path.join(out, "summary.json"), "w") as f:
@@ -251,7 +257,7 @@ def main(root: str, out: str) -> None:
                    "state_replicated": all(leaf.sharding.is_fully_replicated for leaf in jax.tree.leaves(two)),
                    "metrics_one": metrics_one, "metrics_two": metrics_two, "metrics_resumed": metrics_resumed,
                    "restored_step": restored_step, "indivisible_errors": refusals, "loop_lines": loop_lines,
-                   "loop_compilations": loop_step._cache_size(),
+                   "loop_compilations": loop_step._cache_size(), "loop_shares_step": loop_step is sharded_step,
                    "loop_checkpoints": sorted(os.listdir(os.path.join(config.train.workdir, "checkpoints")))}, f)
 
 
