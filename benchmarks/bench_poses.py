@@ -9,8 +9,8 @@ share of valid pairs that are badly wrong (> 1 degree or > 5 cm: those would mis
 Four tables:
   main     : 240x320 (the `jaxdc synth` default) and 480x640; offset 2 (configs/synthetic.py's
              adjacency); uniform-500 and feature-like-500 sparse samples (jaxdc.data.sparse); both policies;
-  radius   : 240x320 and 480x640, offset 2, 150 / 500 / 1500 feature-like samples (VOID's densities):
-             the "nearest" radius fixed at 4 px against radii that follow the samples' spacing;
+  radius   : 240x320 and 480x640, offset 2, 150 / 500 / 1500 uniform and feature-like samples (VOID's
+             densities): the "nearest" radius fixed at 4 px against radii that follow the samples' spacing;
   harder   : 240x320, offsets 5 and 10 (VOID's adjacency), 200 uniform / 150 feature-like samples;
   policy   : 240x320, offset 10, the parameters of each depth policy.
 Throughput: pairs per second of the whole `jaxdc poses` stage (PNG reading included, worker start-up
@@ -22,6 +22,7 @@ Writes pose_accuracy.json and pose_accuracy.md in --out (machine, versions, date
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import datetime
 import functools
@@ -83,29 +84,59 @@ def draw_sparse(sequence, k: int, kind: str, count: int, seed: int) -> np.ndarra
     return sample_features(sequence.rgb[k], sequence.depth[k], count, rng)
 
 
+@contextlib.contextmanager
+def matches_reused():
+    """Within the block, `estimate.match_features` matches each (frame i, frame j) feature pair once.
+
+    The SIFT matches of a pair do not depend on the depth policy, and at 480x640 matching is about half
+    of an estimate's time; every case of a pair then reuses them (estimate_from_features calls the
+    module's match_features). Keyed on the Features objects, which stay alive for the whole block.
+    """
+    real = estimate.match_features
+    memo = {}
+
+    def memoised(features_i, features_j, ratio):
+        key = (id(features_i), id(features_j), ratio)
+        if key not in memo:
+            memo[key] = (features_i, features_j, real(features_i, features_j, ratio))
+        return memo[key][2]
+
+    estimate.match_features = memoised
+    try:
+        yield
+    finally:
+        estimate.match_features = real
+
+
 def accuracy(height: int, width: int, seeds: list[int], frames: int, cases: list[Case]) -> list[dict]:
     """One result row per case: success rate and error quantiles against ground truth."""
     results = {case: [] for case in cases}  # case -> (valid, rotation error deg, translation error m, corr, radius)
-    for seed in seeds:
-        sequence = render_sequence(seed, frames, height, width)
-        features = [estimate.extract_features(rgb, PoseConfig()) for rgb in sequence.rgb]
-        sparse_maps = {}
-        for case in cases:
-            key = (case.sparse, case.count)
-            if key not in sparse_maps:
-                sparse_maps[key] = [draw_sparse(sequence, k, *key, seed) for k in range(frames)]
-            for i in range(frames):
-                for j in (i - case.offset, i + case.offset):
-                    if not 0 <= j < frames:
-                        continue
-                    result = estimate.estimate_from_features(features[i], features[j], sparse_maps[key][i],
-                                                             sequence.K, case.config)
-                    truth = np.linalg.inv(sequence.cam_to_world[j]) @ sequence.cam_to_world[i]
-                    rot, trans = estimate.pose_error(result.T_ij, truth)
-                    radius = (estimate.nearest_radius(sparse_maps[key][i], case.config)
-                              if case.config.depth_policy == "nearest" else float("nan"))
-                    results[case].append((result.valid, rot, trans, result.qc["num_correspondences"], radius))
+    with matches_reused():
+        for seed in seeds:
+            _accuracy_of_sequence(height, width, seed, frames, cases, results)
     return [_row(case, values, height, width) for case, values in results.items()]
+
+
+def _accuracy_of_sequence(height: int, width: int, seed: int, frames: int, cases: list[Case], results: dict) -> None:
+    """Appends every case's pair results on one rendered sequence to `results`."""
+    sequence = render_sequence(seed, frames, height, width)
+    features = [estimate.extract_features(rgb, PoseConfig()) for rgb in sequence.rgb]
+    sparse_maps = {}
+    for case in cases:
+        key = (case.sparse, case.count)
+        if key not in sparse_maps:
+            sparse_maps[key] = [draw_sparse(sequence, k, *key, seed) for k in range(frames)]
+        for i in range(frames):
+            for j in (i - case.offset, i + case.offset):
+                if not 0 <= j < frames:
+                    continue
+                result = estimate.estimate_from_features(features[i], features[j], sparse_maps[key][i],
+                                                         sequence.K, case.config)
+                truth = np.linalg.inv(sequence.cam_to_world[j]) @ sequence.cam_to_world[i]
+                rot, trans = estimate.pose_error(result.T_ij, truth)
+                radius = (estimate.nearest_radius(sparse_maps[key][i], case.config)
+                          if case.config.depth_policy == "nearest" else float("nan"))
+                results[case].append((result.valid, rot, trans, result.qc["num_correspondences"], radius))
 
 
 def _row(case: Case, values: list, height: int, width: int) -> dict:
@@ -195,7 +226,8 @@ def main(argv: list[str] | None = None) -> int:
     base = PoseConfig()
     policies = [base, dataclasses.replace(base, depth_policy="dilate")]
     main_cases = cases_for("main", [("uniform", 500), ("features", 500)], [2], policies)
-    radius_cases = cases_for("radius", [("features", 150), ("features", 500), ("features", 1500)], [2],
+    radius_sparse = [(kind, count) for kind in ("uniform", "features") for count in (150, 500, 1500)]
+    radius_cases = cases_for("radius", radius_sparse, [2],
                              [dataclasses.replace(base, nearest_radius_spacing=0.0),  # fixed at 4 px
                               dataclasses.replace(base, nearest_radius_px=0.0)]  # the spacing rule without its floor
                              + [dataclasses.replace(base, nearest_radius_spacing=c) for c in RADIUS_SPACINGS])
