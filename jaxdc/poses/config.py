@@ -28,8 +28,9 @@ class PoseConfig:
     max_median_reprojection_px: float = 1.0  # a pair whose inliers' median reprojection error exceeds this fails
     max_translation_m: float = 1.0  # a pair moving more than this between adjacent frames fails
     max_rotation_deg: float = 30.0  # a pair rotating more than this between adjacent frames fails
-    # Where the dataset has poses: a pair fails when its error against them exceeds this fraction of the
-    # motion itself (both measured as |translation| + angle * median sparse depth, metres).
-    max_reference_error_ratio: float = 0.5
+    # Where the dataset has poses: a pair fails when its error against them is at least this fraction of
+    # the motion itself (both measured as |translation| + angle * median sparse depth, metres); at 1 the
+    # estimate is no better than "no motion" (on the demo's 96x128 data: 8 of 350 pairs).
+    max_reference_error_ratio: float = 1.0
     seed: int = 0  # OpenCV RNG seed so that RANSAC is reproducible
     workers: int = 2  # worker processes (OpenCV limited to one thread each)

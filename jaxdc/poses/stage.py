@@ -15,8 +15,8 @@ VOID VIO): T_ij = inv(P_j) @ P_i. With source "sift_pnp" and a dataset that has 
 passes the estimator's checks also records its error against them (qc reference_rotation_error_deg /
 reference_translation_error_m, and reference_relative_error: the error as a fraction of the motion,
 `estimate.motion_relative_error` at the median sparse depth of frame i), and fails as
-"disagrees_with_reference" when that fraction exceeds `PoseConfig.max_reference_error_ratio`: an
-estimate about as far from the truth as the motion is large would teach the photometric term nonsense.
+"disagrees_with_reference" when that fraction reaches `PoseConfig.max_reference_error_ratio`: an
+estimate as far from the truth as the motion is large would teach the photometric term nonsense.
 """
 
 from __future__ import annotations
@@ -147,7 +147,7 @@ class PairSolver:
             sparse = np.asarray(fi.sparse)
             qc["reference_relative_error"] = estimate.motion_relative_error(
                 result.T_ij, truth, float(np.median(sparse[sparse > 0])))
-            if qc["reference_relative_error"] > self.pose_config.max_reference_error_ratio:
+            if qc["reference_relative_error"] >= self.pose_config.max_reference_error_ratio:
                 failure = estimate.failed("disagrees_with_reference", qc)
                 return fi.key, fj.key, failure.T_ij, failure.valid, failure.qc
         return fi.key, fj.key, result.T_ij, result.valid, qc

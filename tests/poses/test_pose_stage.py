@@ -146,7 +146,7 @@ def test_an_estimate_as_wrong_as_the_motion_is_refused_where_the_dataset_has_pos
     monkeypatch.setattr(estimate, "estimate_from_features", no_motion)
     table = _build(reader)
     assert not table.valid.any() and set(table.status) == {"disagrees_with_reference"}
-    np.testing.assert_allclose(table.qc["reference_relative_error"], 1.0, rtol=1e-9)
+    np.testing.assert_allclose(table.qc["reference_relative_error"], 1.0, rtol=1e-9)  # = the default ratio
     np.testing.assert_array_equal(table.T, np.tile(np.eye(4), (len(table), 1, 1)))
     # a ratio above 1 lets the same estimates through: the check, not something else, refused them
     lenient = _build(reader, config=PoseConfig(max_reference_error_ratio=1.5))
