@@ -18,7 +18,8 @@ def test_every_subcommand_has_help(command, capsys):
 
 def test_unknown_command_and_bad_arguments_exit_2(capsys):
     for argv in (["frobnicate"], ["synth"], ["synth", "--out", "x", "--frames", "zero"],
-                 ["eval", "--checkpoint", "c", "--data", "d", "--sparsity", "5,x"]):
+                 ["eval", "--checkpoint", "c", "--data", "d", "--sparsity", "5,x"],
+                 ["eval", "--checkpoint", "c", "--data", "d", "--split", "validation"]):
         with pytest.raises(SystemExit) as exit_info:
             main(argv)
         assert exit_info.value.code == 2, argv
@@ -60,3 +61,19 @@ def test_poses_takes_the_config_of_the_kind_of_data_it_is_given(tmp_path, monkey
         main(["poses", "--data", str(root)])
     assert exit_info.value.code == 1 and "cannot tell the dataset kind" in capsys.readouterr().err
     assert len(seen) == 2  # the refused call never reached the pose stage
+
+
+def test_eval_takes_the_validation_split():
+    args = build_parser().parse_args(["eval", "--checkpoint", "c", "--data", "d", "--split", "val"])
+    assert args.split == "val"
+    assert build_parser().parse_args(["eval", "--checkpoint", "c", "--data", "d"]).split is None  # the config's
+
+
+def test_poses_on_data_without_a_shipped_config_asks_for_one(tmp_path, capsys):
+    sequence = tmp_path / "tum" / "freiburg1_desk"
+    sequence.mkdir(parents=True)
+    for name in ("rgb.txt", "depth.txt"):
+        (sequence / name).write_text("# TUM RGB-D list\n")
+    with pytest.raises(SystemExit) as exit_info:
+        main(["poses", "--data", str(tmp_path / "tum")])
+    assert exit_info.value.code == 2 and "tum data, and no config of that name ships" in capsys.readouterr().err

@@ -23,6 +23,14 @@ def test_each_layout_is_recognised(synthetic_root, tmp_path, write_void_release,
     assert readers.detect_dataset(void_root) == "void"
     write_nyu(tmp_path / "nyu", split="val")
     assert readers.detect_dataset(tmp_path / "nyu") == "nyu"
+    sequence = tmp_path / "tum" / "train" / "rgbd_dataset_freiburg1_desk"  # TUM RGB-D: lists per sequence
+    sequence.mkdir(parents=True)
+    (sequence / "rgb.txt").write_text("# colour\n")
+    with pytest.raises(InputDataError, match="cannot tell"):  # rgb.txt alone is not a TUM sequence
+        readers.detect_dataset(tmp_path / "tum")
+    (sequence / "depth.txt").write_text("# depth\n")
+    for root in (tmp_path / "tum", sequence.parent, sequence):  # a root of splits, of sequences, or one sequence
+        assert readers.detect_dataset(root) == "tum", root
 
 
 def test_a_root_of_no_known_kind_is_named_with_what_each_kind_needs(tmp_path):
