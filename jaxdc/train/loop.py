@@ -36,6 +36,7 @@ import math
 import os
 import sys
 import time
+import warnings
 
 import jax
 import numpy as np
@@ -50,7 +51,7 @@ from jaxdc.model import diagnostics
 from jaxdc.train import distributed
 from jaxdc.train.checkpoint import CHECKPOINTS, Checkpointer
 from jaxdc.train.resume import check_resume_config
-from jaxdc.train.state import build_model, create_train_state
+from jaxdc.train.state import build_model, create_train_state, schedule_warning
 from jaxdc.train.step import optimizer_and_step, step_inputs
 from jaxdc.train.workdir_lock import WorkdirLock
 
@@ -186,6 +187,9 @@ def _train(config: Config, checkpointer: Checkpointer, workdir: str, logging: bo
 
     epoch_steps = steps_per_epoch(config)
     num_steps = total_steps(config, epoch_steps)
+    starved = schedule_warning(config.train, epoch_steps, num_steps)
+    if starved and logging:
+        warnings.warn(starved, stacklevel=2)
     mesh = distributed.training_mesh(config.train.batch_size)  # None with one device
     optimizer, train_step = optimizer_and_step(config.train, epoch_steps, config.loss)
     state = create_train_state(build_model(config), optimizer, config.seed)
