@@ -3,7 +3,7 @@
 Each `case_*` function runs one operation in JAX (`jaxdc.*`) and in the torch reference
 (`jaxdc.reference.*`) on the same numpy inputs and returns numpy results of both, so the parity
 tests (tests/reference/) and `jaxdc bench --parity` judge exactly the same computation. `run_parity`
-turns them into `Comparison` rows with the tolerances of issue 7:
+turns them into `Comparison` rows with these tolerances:
 
 - elementwise ops (back-projection, warp): max |jax - torch| <= 1e-5;
 - losses, their gradients w.r.t. depth, one propagation step, T-step propagation, the encoder-decoder's
@@ -40,6 +40,7 @@ from jaxdc.reference import metrics as ref_metrics
 from jaxdc.reference.convert import load_parameters
 from jaxdc.reference.encoder_decoder import EncoderDecoder as RefEncoderDecoder
 from jaxdc.reference.propagation import Propagation as RefPropagation
+from jaxdc.reference.propagation_factored import FactoredPropagation
 from jaxdc.reference.scene import crop_scene, make_scene
 
 ELEMENTWISE_TOL = 1e-5  # max abs
@@ -182,8 +183,10 @@ def case_metrics(scene: dict, protocol: str = "nyu") -> tuple[np.ndarray, np.nda
     return np.array([ours[n] for n in names]), np.array([float(theirs[n]) for n in names])
 
 
-def make_propagation(config: ModelConfig, seed: int = 0) -> tuple[Propagation, RefPropagation]:
-    """A JAX propagation module with random parameters and its torch reference holding the same ones.
+def make_propagation(config: ModelConfig, seed: int = 0, factored: bool = False
+                     ) -> tuple[Propagation, RefPropagation]:
+    """A JAX propagation module with random parameters and its torch reference holding the same ones: the
+    per-edge reference, or with `factored` the torch twin of the JAX module's factored form.
 
     The zero-initialised biases are replaced by random ones so that the parity checks exercise them.
     """
@@ -192,7 +195,8 @@ def make_propagation(config: ModelConfig, seed: int = 0) -> tuple[Propagation, R
     for path, leaf in nnx.to_flat_state(nnx.state(module, nnx.Param)):
         if path[-1] == "bias":
             leaf[...] = jnp.asarray(rng.normal(0, 0.1, leaf[...].shape), jnp.float32)
-    return module, load_parameters(RefPropagation.from_config(config), module)
+    reference = (FactoredPropagation if factored else RefPropagation).from_config(config)
+    return module, load_parameters(reference, module)
 
 
 def case_encoder_decoder(scene: dict, config: ModelConfig, seed: int = 0):
@@ -224,9 +228,10 @@ def propagation_inputs(scene: dict, channels: int, seed: int = 0) -> tuple[np.nd
     return guidance, scene["depth"], scene["sparse"], scene["K"]
 
 
-def case_propagation_step(scene: dict, config: ModelConfig, per_edge: bool = False):
-    """One step (x', depth') of the JAX module (efficient or per-edge form) and of the torch reference."""
-    module, reference = make_propagation(config)
+def case_propagation_step(scene: dict, config: ModelConfig, per_edge: bool = False, factored: bool = False):
+    """One step (x', depth') of the JAX module (efficient or per-edge form) and of the torch reference (per edge,
+    or with `factored` the torch factored twin)."""
+    module, reference = make_propagation(config, factored=factored)
     guidance, depth, sparse, K = propagation_inputs(scene, config.guidance_channels)
     step = nnx.jit(lambda m, *a: m.step(*a, per_edge=per_edge))
     ours = step(module, *(jnp.asarray(a) for a in (guidance, depth, sparse, K)))
@@ -235,7 +240,8 @@ def case_propagation_step(scene: dict, config: ModelConfig, per_edge: bool = Fal
     return tuple(np.asarray(x) for x in ours), tuple(x.numpy() for x in theirs)
 
 
-def case_propagation(scene: dict, config: ModelConfig, float64: bool = False, gradients: bool = True):
+def case_propagation(scene: dict, config: ModelConfig, float64: bool = False, gradients: bool = True,
+                     factored: bool = False):
     """All T steps: ((T, N, H, W, 1) depths, d sum(w * depths) / d (guidance, depth0)) for JAX and torch.
 
     The objective weights each output pixel with fixed random w, so every output matters to the gradient.
@@ -245,8 +251,9 @@ def case_propagation(scene: dict, config: ModelConfig, float64: bool = False, gr
     Needed for the gradient w.r.t. the guidance after several steps: its float32 rounding error is ~1e-3
     relative in every implementation (torch float32 vs torch float64 alike), so only float64 tells whether
     the two compute the same function.
+    factored: the torch side is the factored twin instead of the per-edge reference.
     """
-    module, reference = make_propagation(config)
+    module, reference = make_propagation(config, factored=factored)
     dtype = np.float64 if float64 else np.float32
     guidance, depth, sparse, K = (a.astype(dtype) for a in propagation_inputs(scene, config.guidance_channels))
     w = np.random.default_rng(3).normal(size=(config.propagation_steps,) + depth.shape).astype(dtype)
@@ -304,6 +311,11 @@ def run_parity(height: int, width: int, seed: int = 0, batch: int = 1) -> list[C
         form = "per-edge" if per_edge else "efficient"
         rows.append(Comparison(f"propagation step ({form}) features", "relative", relative(x, ref_x), RELATIVE_TOL))
         rows.append(Comparison(f"propagation step ({form}) depth", "relative", relative(d, ref_d), RELATIVE_TOL))
+    (x, d), (ref_x, ref_d) = case_propagation_step(gentle, model_config, factored=True)
+    rows.append(Comparison("propagation step (efficient vs torch factored twin) features", "relative",
+                           relative(x, ref_x), RELATIVE_TOL))
+    rows.append(Comparison("propagation step (efficient vs torch factored twin) depth", "relative",
+                           relative(d, ref_d), RELATIVE_TOL))
     (d0, guidance), (ref_d0, ref_guidance) = case_encoder_decoder(steep, dataclasses.replace(model_config,
                                                                                          scaffold=True))
     rows.append(Comparison("encoder-decoder D0", "relative", relative(d0, ref_d0), RELATIVE_TOL))

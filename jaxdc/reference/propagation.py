@@ -32,11 +32,15 @@ class EdgeMLP(nn.Module):
         self.middle = nn.ModuleList([nn.Linear(hidden, hidden) for _ in range(layers - 2)])
         self.last = nn.Linear(hidden, out)
 
-    def forward(self, inputs: torch.Tensor) -> torch.Tensor:
-        h = torch.relu(self.first(inputs))
+    def hidden(self, first: torch.Tensor) -> torch.Tensor:
+        """Activations before the last layer, from the first layer's pre-activation."""
+        h = torch.relu(first)
         for layer in self.middle:
             h = torch.relu(layer(h))
-        return self.last(h)
+        return h
+
+    def forward(self, inputs: torch.Tensor) -> torch.Tensor:
+        return self.last(self.hidden(self.first(inputs)))
 
 
 class Propagation(nn.Module):
@@ -101,18 +105,29 @@ class Propagation(nn.Module):
         e = (p_j - points.unsqueeze(-2)) * scale.unsqueeze(-2)
         x_i = x.unsqueeze(-2).expand_as(x_j)
         zeros_e = torch.zeros_like(points)
-        mask = torch.cat([torch.ones_like(nbrs.valid[..., :1]), nbrs.valid], dim=-1)
-        if self.psi is None:
-            beta = mask.float() / mask.float().sum(dim=-1, keepdim=True)
-        else:
+        logits = None
+        if self.psi is not None:
             self_logit = self.psi(torch.cat([x, x, zeros_e], dim=-1))
             edge_logit = self.psi(torch.cat([x_i, x_j, e], dim=-1))[..., 0]
             logits = torch.cat([self_logit, edge_logit], dim=-1)
-            beta = torch.softmax(logits.masked_fill(~mask, -torch.inf), dim=-1)
+        beta = self.weights(logits, nbrs.valid)
         x_new = None
         if features:
             phi_self = self.phi(torch.cat([x, torch.zeros_like(x), zeros_e], dim=-1))
             phi_edge = self.phi(torch.cat([x_i, x_j - x_i, e], dim=-1))
-            x_new = beta[..., :1] * phi_self + (beta[..., 1:, None] * phi_edge).sum(dim=-2)
-        d_new = beta[..., :1] * depth + (beta[..., 1:, None] * d_j).sum(dim=-2)
-        return x_new, self._insert_sparse(d_new, sparse)
+            x_new = self.mix(beta, phi_self, phi_edge)
+        return x_new, self._insert_sparse(self.mix(beta, depth, d_j), sparse)
+
+    @staticmethod
+    def weights(logits: torch.Tensor | None, valid: torch.Tensor) -> torch.Tensor:
+        """beta (N, H, W, 1 + k) over [self, neighbours]: softmax of the logits over the valid slots, or uniform
+        over them when attention is off (logits None)."""
+        mask = torch.cat([torch.ones_like(valid[..., :1]), valid], dim=-1)
+        if logits is None:
+            return mask.float() / mask.float().sum(dim=-1, keepdim=True)
+        return torch.softmax(logits.masked_fill(~mask, -torch.inf), dim=-1)
+
+    @staticmethod
+    def mix(beta: torch.Tensor, v_i: torch.Tensor, v_j: torch.Tensor) -> torch.Tensor:
+        """beta_ii v_i + sum_j beta_ij v_j: beta (..., 1 + k), v_i (..., F), v_j (..., k, F) -> (..., F)."""
+        return beta[..., :1] * v_i + (beta[..., 1:, None] * v_j).sum(dim=-2)
