@@ -17,10 +17,8 @@ Writes `<out>/bench_neighbours.json` and `<out>/bench_neighbours.md` (machine, v
 from __future__ import annotations
 
 import argparse
-import datetime
 import functools
 import os
-import platform
 import statistics
 import sys
 import time
@@ -28,10 +26,9 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
-import scipy
 from scipy.spatial import cKDTree
 
-from jaxdc import bench
+from jaxdc.bench import measure, report
 from jaxdc.data.synth import render_sequence
 from jaxdc.geometry import backproject, topk_neighbours_3d
 from jaxdc.model.config import ModelConfig
@@ -83,35 +80,16 @@ def _time_calls(fn, args, repeats: int):
     start = time.perf_counter()
     compiled = jax.jit(fn).lower(*args).compile()
     compile_s = time.perf_counter() - start
-    jax.block_until_ready(compiled(*args))  # warm-up (allocations)
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        jax.block_until_ready(compiled(*args))
-        times.append(time.perf_counter() - start)
+    times = measure.timed(lambda: jax.block_until_ready(compiled(*args)), repeats)  # after a warm-up call
     return compile_s, statistics.median(times), compiled
-
-
-def _environment() -> dict:
-    return {
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "machine": f"{platform.node()} {platform.machine()} {platform.processor() or ''}".strip(),
-        "cpu_count": os.cpu_count(),
-        "load_average_1min": os.getloadavg()[0],  # other processes on shared cores inflate the times
-        "device": str(jax.devices()[0]),
-        "python": platform.python_version(),
-        "jax": jax.__version__,
-        "numpy": np.__version__,
-        "scipy": scipy.__version__,
-    }
 
 
 def _markdown(env: dict, args: argparse.Namespace, rows: list[dict]) -> str:
     lines = [
         "# Window-mode neighbour search: radius vs time and recall",
         "",
-        f"{env['date']} · {env['machine']} · {env['cpu_count']} CPUs (load average {env['load_average_1min']:.1f} "
-        f"at the start) · device {env['device']} · "
+        f"{env['date']} · {env['cpu']} · {env['cores']} CPUs (load average {env['load_average_at_start'][0]:.1f} "
+        f"at the start) · device {env['jax_device']} · "
         f"python {env['python']}, jax {env['jax']}, numpy {env['numpy']}, scipy {env['scipy']}",
         "",
         f"k = {args.k}, dilation 1, batch 1, rendered synthetic frames (`render_sequence`, seeds {args.seed}.."
@@ -133,7 +111,7 @@ def _markdown(env: dict, args: argparse.Namespace, rows: list[dict]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parse(argv)
-    env = _environment()
+    env = measure.machine_info(extra_modules=("scipy",))
     rng = np.random.default_rng(args.seed)
     rows = []
     for height, width in args.sizes:
@@ -165,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     settings = {key: value for key, value in vars(args).items() if key != "out"}
     markdown = _markdown(env, args, rows)
     print(markdown)
-    bench.save_results({"environment": env, "settings": settings, "rows": rows}, markdown, args.out,
+    report.save_results({"environment": env, "settings": settings, "rows": rows}, markdown, args.out,
                        "bench_neighbours")
     return 0
 

@@ -24,16 +24,14 @@ import dataclasses
 import datetime
 import functools
 import os
-import platform
 import sys
 import tempfile
 import time
 
-import cv2
 import numpy as np
 
-from jaxdc import __version__ as jaxdc_version
-from jaxdc import bench
+from jaxdc.bench import measure
+from jaxdc.bench.report import save_results
 from jaxdc.data.sparse import sample_features, sample_uniform
 from jaxdc.data.synth import render_dataset, render_sequence
 from jaxdc.poses import estimate
@@ -131,18 +129,6 @@ def throughput(root: str, workers: int, config: PoseConfig) -> dict:
             "pairs_per_s": len(table) / seconds, "success_rate": float(table.valid.mean())}
 
 
-def machine() -> dict:
-    cpu = platform.processor()
-    if os.path.exists("/proc/cpuinfo"):
-        with open("/proc/cpuinfo") as f:
-            names = [line.split(":", 1)[1].strip() for line in f if line.startswith("model name")]
-        cpu = names[0] if names else cpu
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return {"platform": platform.platform(), "cpu": cpu, "cpu_count": os.cpu_count(), "load_average_1min": load,
-            "python": sys.version.split()[0], "numpy": np.__version__, "opencv": cv2.__version__,
-            "jaxdc": jaxdc_version}
-
-
 _COLUMNS = ("| resolution | sparse | offset | policy | pairs | success | rot median (deg) | rot p90 (deg) "
             "| trans median (cm) | trans p90 (cm) | bad valid | correspondences (median) |\n"
             "|---|---|---|---|---|---|---|---|---|---|---|---|")
@@ -154,8 +140,8 @@ _TITLES = {"main": "Default data (targets: success >= 90 %, median rotation < 0.
 def markdown(report: dict) -> str:
     m = report["machine"]
     lines = [f"# Pose stage accuracy ({report['date']})", "",
-             f"Machine: {m['cpu']} ({m['cpu_count']} cores, 1-min load {m['load_average_1min']:.1f}), "
-             f"OpenCV {m['opencv']}, numpy {m['numpy']}, Python {m['python']}, jaxdc {m['jaxdc']}.",
+             f"Machine: {m['cpu']} ({m['cores']} cores, 1-min load {m['load_average_at_start'][0]:.1f}), "
+             f"OpenCV {m['cv2']}, numpy {m['numpy']}, Python {m['python']}, jaxdc {m['jaxdc']}.",
              f"Sequences: {report['settings']['sequences']}. PoseConfig defaults unless the policy column says "
              "otherwise. Errors are over the valid pairs; 'bad valid' = share of valid pairs with > 1 deg or "
              "> 5 cm error."]
@@ -193,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.quick:
         seeds, frames, high_seeds, high_frames, dataset_frames = [0], 12, [0], 5, 8
     report = {"date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-              "machine": machine(),
+              "machine": measure.machine_info(extra_modules=("cv2", "jaxdc")),
               "settings": {"sequences": f"240x320: seeds {seeds}, {frames} frames each; 480x640: seeds {high_seeds}, "
                                         f"{high_frames} frames each (render_sequence defaults)",
                            "pose_config": dataclasses.asdict(base)},
@@ -211,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
             report["throughput"].append(throughput(root, workers, base))
     text = markdown(report)
     print(text)
-    bench.save_results(report, text, args.out, "pose_accuracy")
+    save_results(report, text, args.out, "pose_accuracy")
     return 0
 
 

@@ -165,13 +165,15 @@ def _bench_parser(sub) -> None:
     p.add_argument("--parity", action="store_true", help="print the JAX vs PyTorch numerics comparison")
     p.add_argument("--height", type=_positive_int, default=120)
     p.add_argument("--width", type=_positive_int, default=160)
+    p.add_argument("--config", default="nyu", help="config whose propagation is timed (default nyu)")
     p.add_argument("--out", default=None, help="also save results (JSON + Markdown) in this folder")
     p.set_defaults(run=_run_bench)
 
 
 def _run_bench(args) -> int:
-    from jaxdc.bench import bench_command
-    return bench_command(parity=args.parity, height=args.height, width=args.width, out=args.out)
+    from jaxdc.bench.command import bench_command
+    return bench_command(parity=args.parity, height=args.height, width=args.width, out=args.out,
+                         config=args.config)
 
 
 def _demo_parser(sub) -> None:

@@ -1,0 +1,155 @@
+"""Measurement helpers shared by `jaxdc bench` and the scripts in benchmarks/: machine info, timers, a resident
+memory sampler, and the two hardware bounds the throughput tables compare with (float32 matmul peak, memory
+bandwidth), each measured in the same run as the numbers it bounds.
+"""
+
+from __future__ import annotations
+
+import datetime
+import importlib
+import os
+import platform
+import resource
+import threading
+import time
+
+import numpy as np
+
+
+def _version(module_name: str) -> str | None:
+    try:
+        return getattr(importlib.import_module(module_name), "__version__", "unknown")
+    except ImportError:
+        return None
+
+
+def machine_info(extra_modules: tuple[str, ...] = ()) -> dict:
+    """CPU, core count, library versions (jax, flax, torch, numpy and `extra_modules`; None when absent), the
+    date and the load average, for every results file: other processes on shared cores inflate the times."""
+    import jax
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    load = os.getloadavg() if hasattr(os, "getloadavg") else None
+    info = {"date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            "host": platform.node(), "cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "jax": jax.__version__, "jax_backend": jax.default_backend(), "jax_device": str(jax.devices()[0]),
+            "load_average_at_start": load}
+    for name in ("flax", "torch", "numpy") + tuple(extra_modules):
+        info[name] = _version(name)
+    return info
+
+
+def timed(fn, repeats: int, warmup: int = 1) -> list[float]:
+    """Wall times (s) of `repeats` calls of fn() after `warmup` untimed calls; fn must block until done."""
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return times
+
+
+def timed_with_memory(fn, repeats: int, warmup: int = 1) -> tuple[list[float], float]:
+    """`timed`, and the peak RSS increase (MB, `PeakRss`) during the warm-up calls, or during the timed calls
+    when warmup = 0. The sampling thread competes for the cores, so it stays out of timed calls when it can."""
+    with PeakRss() as rss:
+        sampled = timed(fn, warmup or repeats, warmup=0)
+    return (timed(fn, repeats, warmup=0) if warmup else sampled), rss.increase_mb
+
+
+def max_rss_mb() -> float:
+    """The process's lifetime high-water resident memory (MB); Linux reports ru_maxrss in KiB."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def rss_mb() -> float:
+    """Current resident memory (MB) from /proc/self/statm."""
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
+
+
+class PeakRss:
+    """Samples the current RSS every `interval_s` in a thread while active: `increase_mb` = peak - start.
+
+    ru_maxrss alone cannot isolate a call: XLA's compilation (and earlier modes) raise the high-water mark
+    first. JAX and torch release the GIL inside their kernels, so the sampler keeps running.
+    """
+
+    def __init__(self, interval_s: float = 0.002):
+        self.interval_s, self.increase_mb = interval_s, 0.0
+
+    def __enter__(self):
+        self._start, self._peak, self._stop = rss_mb(), rss_mb(), threading.Event()
+
+        def sample():
+            while not self._stop.is_set():
+                self._peak = max(self._peak, rss_mb())
+                time.sleep(self.interval_s)
+
+        self._thread = threading.Thread(target=sample, daemon=True)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+        self.increase_mb = max(self._peak, rss_mb()) - self._start
+
+
+def _best_rate(result: dict, suffix: str) -> float:
+    return max(value for key, value in result.items() if key.endswith(suffix))
+
+
+def matmul_peak(size: int = 1024, repeats: int = 5) -> dict:
+    """Float32 matmul GFLOP/s of JAX (XLA) and torch (if installed) on this machine: the compute bound.
+
+    Returns {"size", "jax_gflops", ["torch_gflops"], "peak_gflops" (the larger)}.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    a = jnp.asarray(np.random.default_rng(0).normal(size=(size, size)), jnp.float32)
+    dot = jax.jit(jnp.dot)
+    flops = 2.0 * size ** 3
+    result = {"size": size,
+              "jax_gflops": flops / float(np.median(timed(lambda: dot(a, a).block_until_ready(), repeats))) / 1e9}
+    try:
+        import torch
+        t = torch.tensor(np.asarray(a))
+        result["torch_gflops"] = flops / float(np.median(timed(lambda: t @ t, repeats))) / 1e9
+    except ImportError:
+        pass
+    result["peak_gflops"] = _best_rate(result, "_gflops")
+    return result
+
+
+def memory_bandwidth(megabytes: int = 256, repeats: int = 5) -> dict:
+    """Streaming memory bandwidth (GB/s) of JAX and torch (if installed): y = x + 1 over `megabytes` of float32,
+    which reads x and writes y once, 2 * megabytes moved per call. The bound of the roofline's bytes column.
+
+    Returns {"megabytes", "bytes_per_call", "jax_gbps", ["torch_gbps"], "peak_gbps" (the larger)}.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    elements = megabytes * 2 ** 20 // 4
+    moved = 2.0 * 4 * elements
+    x = jnp.zeros((elements,), jnp.float32)
+    add_one = jax.jit(lambda a: a + 1.0)
+    result = {"megabytes": megabytes, "bytes_per_call": moved,
+              "jax_gbps": moved / float(np.median(timed(lambda: add_one(x).block_until_ready(), repeats))) / 1e9}
+    try:
+        import torch
+        t, out = torch.zeros(elements), torch.empty(elements)
+        result["torch_gbps"] = moved / float(np.median(timed(lambda: torch.add(t, 1.0, out=out), repeats))) / 1e9
+    except ImportError:
+        pass
+    result["peak_gbps"] = _best_rate(result, "_gbps")
+    return result

@@ -1,0 +1,51 @@
+"""Measurement helpers: the memory sampler, the timers, the bounds and the machine record."""
+
+import time
+
+import numpy as np
+import pytest
+
+from jaxdc.bench import measure
+
+
+def test_timed_with_memory_samples_the_warm_up_calls_not_the_timed_ones():
+    calls = []
+
+    def fn():
+        if not calls:  # the first call touches 200 MB and holds them while the sampler looks
+            block = np.ones(50 * 2 ** 20, np.float32)
+            time.sleep(0.05)
+            del block
+        calls.append(1)
+
+    times, increase_mb = measure.timed_with_memory(fn, repeats=3, warmup=1)
+    assert len(times) == 3 and len(calls) == 4
+    assert increase_mb > 150
+    calls.clear()
+    times, _ = measure.timed_with_memory(fn, repeats=2, warmup=0)
+    assert len(times) == 2 and len(calls) == 2  # no warm-up: the timed calls are the sampled ones
+
+
+def test_bounds_report_rates_of_the_work_they_time():
+    peak = measure.matmul_peak(size=64, repeats=2)
+    assert peak["jax_gflops"] > 0 and peak["peak_gflops"] == max(v for k, v in peak.items() if k.endswith("_gflops"))
+    bandwidth = measure.memory_bandwidth(megabytes=4, repeats=2)
+    assert bandwidth["bytes_per_call"] == 2 * 4 * 2 ** 20  # x read once, y written once
+    assert bandwidth["jax_gbps"] > 0
+    assert bandwidth["peak_gbps"] == max(v for k, v in bandwidth.items() if k.endswith("_gbps"))
+
+
+def test_machine_info_records_versions_and_absent_modules():
+    info = measure.machine_info(extra_modules=("numpy", "a_module_that_is_not_installed"))
+    assert info["numpy"] == np.__version__
+    assert info["a_module_that_is_not_installed"] is None
+    assert info["cores"] >= 1 and info["jax"]
+
+
+def test_timed_runs_warm_up_calls_untimed():
+    calls = []
+    times = measure.timed(lambda: calls.append(1), repeats=2, warmup=3)
+    assert len(calls) == 5 and len(times) == 2
+    assert all(t >= 0 for t in times)
+    with pytest.raises(ZeroDivisionError):  # the function's own errors come through
+        measure.timed(lambda: 1 / 0, repeats=1, warmup=0)

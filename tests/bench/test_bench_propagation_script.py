@@ -1,0 +1,53 @@
+"""benchmarks/bench_propagation.py's plan: the shipped configs first, the GraphCSPN row only when asked for."""
+
+import importlib.util
+import os
+
+import pytest
+
+SCRIPT = os.path.join(os.path.dirname(__file__), "..", "..", "benchmarks", "bench_propagation.py")
+
+
+@pytest.fixture(scope="module")
+def script():
+    spec = importlib.util.spec_from_file_location("bench_propagation_script", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _rows(point):
+    return [(c["config"], c["impl"], c.get("form")) for c in point["cases"]]
+
+
+def test_plan_measures_the_nyu_config_first_with_every_row(script):
+    points = script.plan(script.parse([]))
+    first = points[0]["cases"][0]
+    assert (first["config"], first["hidden"], first["radius"], first["layers"]) == ("nyu", 64, 4, 3)
+    assert [(p["cases"][0]["config"], p["cases"][0]["height"]) for p in points] == [
+        ("nyu", 120), ("nyu", 228), ("nyu", 480), ("synthetic", 96), ("synthetic", 228)]
+    assert _rows(points[1]) == [("nyu", "jax", "factored"), ("nyu", "torch", "factored"),
+                                ("nyu", "torch", "per_edge"), ("nyu", "jax", "per_edge")]
+    assert points[1]["rounds"] == 3 and points[0]["rounds"] == 1
+    assert not any(c["impl"] == "graphcspn" for p in points for c in p["cases"])  # absent, not faked
+
+
+def test_graphcspn_option_adds_one_row_beside_the_nyu_config_at_228x304(script, tmp_path):
+    (tmp_path / "model").mkdir()
+    (tmp_path / "model" / "graphcspn.py").write_text("")
+    points = script.plan(script.parse(["--graphcspn", str(tmp_path)]))
+    anchors = [(p, c) for p in points for c in p["cases"] if c["impl"] == "graphcspn"]
+    assert len(anchors) == 1
+    point, case = anchors[0]
+    assert (case["height"], case["width"], case["path"]) == (228, 304, str(tmp_path))
+    assert point["cases"][0]["config"] == "nyu" and point["rounds"] == 3  # alternated with our rows
+
+
+@pytest.mark.parametrize("argv, message", [(["--graphcspn", "/no/such/checkout"], "no model/graphcspn.py"),
+                                           (["--rows", "jax-fused"], "unknown jax-fused"),
+                                           (["--sizes", "228by304"], "expected HxW")])
+def test_bad_arguments_exit_2_naming_the_value(script, capsys, argv, message):
+    with pytest.raises(SystemExit) as exit_info:
+        script.parse(argv)
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
