@@ -90,7 +90,7 @@ def comparisons(results: list[dict], anchor_config: str | None = None) -> list[d
                     continue
                 b = base["modes"][mode]
                 out.append({"config": config, "height": r["height"], "width": r["width"], "mode": mode,
-                            "slower": row_name(r), "faster": row_name(base), "compares": what,
+                            "row": row_name(r), "base": row_name(base), "compares": what,
                             "ratio": m["median_s"] / b["median_s"], "gflop": m["gflop"], "base_gflop": b["gflop"]})
     return out
 
@@ -101,7 +101,7 @@ def comparison_markdown(rows: list[dict]) -> str:
     for r in rows:
         flop_ratio = r["gflop"] / r["base_gflop"] if r["base_gflop"] else math.nan
         lines.append(f"| {r['config']} | {r['height']}x{r['width']} | {r['mode']} | {r['ratio']:.2f}x "
-                     f"| {r['slower']} / {r['faster']} | {r['gflop']:.3g} / {r['base_gflop']:.3g} "
+                     f"| {r['row']} / {r['base']} | {r['gflop']:.3g} / {r['base_gflop']:.3g} "
                      f"({flop_ratio:.2f}x) | {r['compares']} |")
     return "\n".join(lines)
 

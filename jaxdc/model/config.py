@@ -24,6 +24,6 @@ class ModelConfig:
     scaffold: bool = False  # feed a classical interpolation of the sparse map and predict D0 as its correction
     remat: bool = False  # jax.checkpoint each propagation step (memory for 480x640 training)
     # Edge work in equal blocks of whole rows (of the whole batch), each of at most this many pixels: edge
-    # memory is per block, and on CPU a block's edge tensors stay in cache (fwd+bwd at 228x304 2x faster than one
-    # block, 8x less memory; 3-4k pixels measured best from 120x160 to 480x640). A GPU may prefer H * W.
+    # memory is per block, and on CPU a block's edge tensors stay in cache (faster than one block and far less
+    # memory; the measurements are in benchmarks/README.md). A GPU may prefer H * W.
     propagation_block_pixels: int = 4096

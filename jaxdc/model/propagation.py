@@ -172,8 +172,8 @@ class Propagation(nnx.Module):
     def _mix(beta: jax.Array, v_i: jax.Array, v_j: jax.Array) -> jax.Array:
         """beta_ii v_i + sum_j beta_ij v_j: beta (..., 1 + k), v_i (..., F), v_j (..., k, F) -> (..., F).
 
-        The sum over j is an einsum (a dot_general): XLA's CPU backend runs it ~30x faster than the
-        multiply-and-reduce over the k axis, in the forward and the backward pass alike.
+        The sum over j is an einsum (a dot_general): XLA's CPU backend runs it much faster than the
+        multiply-and-reduce over the k axis, in the forward and the backward pass alike (benchmarks/README.md).
         """
         return beta[..., 0:1] * v_i + jnp.einsum("...k,...kf->...f", beta[..., 1:], v_j)
 
@@ -208,7 +208,7 @@ class Propagation(nnx.Module):
         # whole image and gathered per edge, one table per consumer, so that the gradients reach their
         # scatters without a concatenation. A pixel's own terms are projected inside its row block: there
         # their weight gradient is a small dot on data in cache, where on the whole image XLA's CPU backend
-        # spent longer transposing the gradient for that dot than on the dot (both choices measured).
+        # transposes the gradient for that dot first (both choices measured: benchmarks/README.md).
         neighbour_w, own_w, own_b = [phi_b], [phi_a - phi_b, phi_a], [phi_bias, phi_bias]
         if self.psi is not None:
             psi_a, psi_b, psi_e = self.psi.split_first()
@@ -219,7 +219,7 @@ class Propagation(nnx.Module):
         own_w, own_b = jnp.concatenate(own_w, axis=-1), jnp.concatenate(own_b)  # (C, 2h or 4h)
         h = phi_a.shape[-1]
         # [W_b^phi x, (W_b^psi x,) [depth, position]], each (N, H * W, F). Plain 4-D matmuls: on rows
-        # (`_on_rows`) they saved < 1 % and cost XLA 50 MB more temporaries.
+        # (`_on_rows`) they were no faster and needed more temporaries (benchmarks/README.md).
         tables = [x @ w for w in neighbour_w] + [jnp.concatenate([depth, positions], axis=-1)]
         flat_tables = [t.reshape(t.shape[0], -1, t.shape[-1]) for t in tables]
 
@@ -228,7 +228,7 @@ class Propagation(nnx.Module):
             n = index.shape[0]
             flat_index = index.reshape(n, -1, 1)
             # From here the block's pixels of all images are one axis: (P, F) per pixel, (P, k, F) per edge (the
-            # same values; XLA:CPU ran the (N, rows, W, [k,] F) form 5 % slower, forward+backward).
+            # same values; XLA:CPU runs the (N, rows, W, [k,] F) form slower: benchmarks/README.md).
             gathered = [jnp.take_along_axis(t, flat_index, axis=1).reshape(-1, self.k, t.shape[-1])
                         for t in flat_tables]
             valid, positions, scale, depth, x = (a.reshape(-1, a.shape[-1])
@@ -263,9 +263,9 @@ class Propagation(nnx.Module):
 def _on_rows(fn, x: jax.Array) -> jax.Array:
     """fn (a dense layer) on x (..., F) reshaped to rows (M, F); the result reshaped back to (..., G).
 
-    The same values. Given the block's (P, k, F) edge tensors as they are, XLA:CPU copied each dense layer's
+    The same values. Given the block's (P, k, F) edge tensors as they are, XLA:CPU copies each dense layer's
     output gradient into a transposed layout before the weight-gradient dot; given 2-D ones it does not
-    (forward+backward 11 % faster).
+    (benchmarks/README.md).
     """
     return fn(x.reshape(-1, x.shape[-1])).reshape(x.shape[:-1] + (-1,))
 
