@@ -1,7 +1,10 @@
 """benchmarks/bench_propagation.py's plan: the shipped configs first, the GraphCSPN row only when asked for."""
 
 import importlib.util
+import json
 import os
+import re
+import shlex
 
 import pytest
 
@@ -51,3 +54,32 @@ def test_bad_arguments_exit_2_naming_the_value(script, capsys, argv, message):
         script.parse(argv)
     assert exit_info.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_flops_only_writes_both_forms_of_every_point(script, tmp_path):
+    assert script.main(["--flops-only", "--configs", "synthetic", "--sizes", "12x16", "--out", str(tmp_path)]) == 0
+    with open(tmp_path / "propagation_flops.json") as f:
+        rows = {r["form"]: r for r in json.load(f)["rows"]}
+    assert set(rows) == {"factored", "per_edge"}
+    for mode in ("forward", "forward_backward"):
+        assert rows["per_edge"]["gflop"][mode] > rows["factored"]["gflop"][mode] > 0
+        assert rows["factored"]["model_gb"][mode] > 0
+    assert "synthetic (k=8 C=16 h=16 L=2 r=3 T=3) | 12x16 | per_edge" in (tmp_path / "propagation_flops.md").read_text()
+
+
+def test_gpu_script_passes_options_the_script_knows_within_5_minutes(script):
+    """benchmarks/gpu.sh cannot run here (no GPU): its bench_propagation calls must at least parse, cover the
+    nyu config, and its stage limits add up to at most 5 minutes."""
+    with open(os.path.join(os.path.dirname(SCRIPT), "gpu.sh")) as f:
+        text = f.read().replace("\\\n", " ")
+    common = shlex.split(re.search(r"COMMON=\((.*?)\)", text).group(1))
+    calls = [shlex.split(line.split(">")[0].replace('"${COMMON[@]}"', " ".join(common)).replace('"$OUT"', "out"))
+             for line in text.splitlines() if "bench_propagation.py" in line and line.startswith("timeout")]
+    assert len(calls) == 3
+    configs = set()
+    for call in calls:
+        args = script.parse(call[call.index("benchmarks/bench_propagation.py") + 1:])
+        assert args.torch_device == "cuda" and args.no_train_step
+        configs.update(args.configs.split(","))
+    assert "nyu" in configs
+    assert sum(int(t) for t in re.findall(r"^timeout (\d+)", text, flags=re.M)) <= 300

@@ -21,7 +21,7 @@ RESULTS = [_result("jax", "factored", 2.0, 100.0), _result("torch", "factored", 
 
 
 def test_comparisons_state_what_each_ratio_compares():
-    rows = {(r["slower"], r["faster"]): r for r in report.comparisons(RESULTS)}
+    rows = {(r["row"], r["base"]): r for r in report.comparisons(RESULTS)}
     assert set(rows) == {("torch factored", "JAX factored"), ("torch per-edge", "JAX factored"),
                          ("torch per-edge", "torch factored"), ("JAX per-edge", "JAX factored"),
                          ("GraphCSPN Graph_Prop", "JAX factored")}
