@@ -69,7 +69,7 @@ class Propagation(nn.Module):
         """All steps: (T, N, H, W, 1) depth after each step.
 
         The last step's new features would never be used, so (as in JAX, where XLA drops that dead code)
-        it does not compute them: the benchmarks compare the same work.
+        it does not compute them, so each form's torch and JAX implementations do the same work.
         """
         x, depth, depths = guidance, self._insert_sparse(depth, sparse), []
         for t in range(self.steps):
