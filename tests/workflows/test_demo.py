@@ -1,5 +1,6 @@
 """End to end: the smoke demo (render -> poses -> train -> evaluate -> report), then `jaxdc eval` and
-`jaxdc complete` on what it produced. One demo run is shared by the tests of this module."""
+`jaxdc complete` on what it produced. One demo run is shared by the tests of this module; it is the
+demo of a regular (non-editable) install, run from an empty folder."""
 
 import json
 import math
@@ -10,8 +11,7 @@ import pytest
 
 from jaxdc.cli import main
 from jaxdc.errors import InputDataError
-from jaxdc.eval.complete import complete_command
-from jaxdc.eval.demo import run_demo
+from jaxdc.workflows.complete import complete_command
 from jaxdc.eval.pointcloud import read_ply
 
 ROWS = ("| Nearest fill |", "| Linear interpolation |", "| Morphological fill (Ku et al.) |",
@@ -19,10 +19,14 @@ ROWS = ("| Nearest fill |", "| Linear interpolation |", "| Morphological fill (K
 
 
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory):
-    out = tmp_path_factory.mktemp("demo")
-    report = run_demo(str(out), smoke=True)
-    return out, report
+def demo(installed_jaxdc, tmp_path_factory):
+    """(output folder, report path) of `jaxdc demo --smoke`, run where there is no configs/ folder."""
+    cwd = tmp_path_factory.mktemp("empty")
+    result = installed_jaxdc.run("demo", "--smoke", "--out", "demo", cwd=cwd)
+    assert result.returncode == 0, result.stderr[-4000:]
+    report = result.stdout.splitlines()[-1]
+    assert report.startswith("report: "), result.stdout[-2000:]
+    return cwd / "demo", report.removeprefix("report: ")
 
 
 def test_report_has_the_tables_pose_qc_and_figures(demo):
@@ -82,8 +86,8 @@ def test_complete_writes_depth_png_colour_map_and_point_cloud(demo, tmp_path, ca
 
 
 def test_ablate_trains_every_variant_and_writes_tables_3_to_6(demo, tmp_path):
-    from jaxdc.eval.ablate import run_ablation
-    from jaxdc.eval.demo import SMOKE, demo_config
+    from jaxdc.workflows.ablate import run_ablation
+    from jaxdc.workflows.demo import SMOKE, demo_config
 
     out, _ = demo
     config = demo_config(str(out), SMOKE)
