@@ -4,7 +4,7 @@
         [--rows jax-factored,torch-factored,torch-per-edge,jax-per-edge] [--graphcspn PATH] [--rounds N]
         [--sizes HxW,...] [--no-sweeps] [--no-breakdown] [--no-train-step] [--train-batch 1]
         [--mem-budget-mb 8000] [--torch-device cpu|cuda] [--block-pixels N] [--name NAME] [--render JSON]
-    python benchmarks/bench_propagation.py --flops-only [--out benchmarks/results]
+    python benchmarks/bench_propagation.py --counts-only [--out benchmarks/results]
 
 Rows (batch 1, forward and forward+backward; see jaxdc.bench.programs): JAX factored (the model), torch factored
 (the same algorithm: the implementation's gain), torch per-edge (the literal form a paper's code would run),
@@ -26,9 +26,9 @@ elsewhere, 2 in the sweeps. --quick: one round at 48x64 of both configs and a 48
 the whole pipeline in a few minutes; its times say nothing about the shipped sizes; no GraphCSPN row, which
 needs 228x304).
 
-Writes <name>.json (everything measured) and <name>.md (tables) to --out. --flops-only times nothing: it
-writes propagation_flops.{json,md}, the FLOPs and modelled bytes of both forms at every config and size (about
-a minute; the counts do not depend on the machine's load).
+Writes <name>.json (everything measured) and <name>.md (tables) to --out. --counts-only times nothing: it
+writes propagation_counts.{json,md}, the FLOPs, modelled bytes and XLA temporaries of both forms at every
+config and size (a few minutes of compilation; the counts do not depend on the machine's load).
 """
 
 from __future__ import annotations
@@ -82,7 +82,8 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--block-pixels", type=int, default=None,
                         help="JAX: ModelConfig.propagation_block_pixels (default: the model's; >= H*W: one block)")
     parser.add_argument("--name", default="propagation", help="results file name (without extension)")
-    parser.add_argument("--flops-only", action="store_true", help="count FLOPs and bytes of every row, time nothing")
+    parser.add_argument("--counts-only", action="store_true",
+                        help="count FLOPs, bytes and XLA temporaries of every point, time nothing")
     parser.add_argument("--render", metavar="JSON", default=None,
                         help="only rewrite the Markdown of a saved results file (next to it) and print it")
     args = parser.parse_args(argv)
@@ -188,8 +189,8 @@ def main(argv: list[str] | None = None) -> int:
             f.write(text + "\n")
         print(text)
         return 0
-    if args.flops_only:
-        return flops_only(args)
+    if args.counts_only:
+        return counts_only(args)
     started = time.time()
     report_data = {"machine": measure.machine_info(), "matmul_peak": measure.matmul_peak(),
                    "bandwidth": measure.memory_bandwidth(), "argv": sys.argv[1:] if argv is None else argv}
@@ -231,8 +232,9 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def flops_only(args: argparse.Namespace) -> int:
-    """Writes propagation_flops.{json,md}: FLOPs (XLA's count) and modelled bytes of both forms, every point."""
+def counts_only(args: argparse.Namespace) -> int:
+    """Writes propagation_counts.{json,md}: per point and form, FLOPs (XLA's count), modelled bytes and XLA's
+    temporary buffers of the compiled JAX program: numbers that do not depend on the machine's load."""
     from jaxdc.bench import roofline
 
     rows = []
@@ -242,24 +244,31 @@ def flops_only(args: argparse.Namespace) -> int:
         for form in programs.FORMS:
             form_case = dict(case, form=form)
             flops = programs.program_flops(form_case, data)
-            rows.append(dict(form_case, gflop={m: flops[m] / 1e9 for m in programs.MODES},
+            temp_mb = {}
+            for mode, (fn, fn_args) in programs.jax_programs(form_case, data).items():
+                memory = fn.lower(*fn_args).compile().memory_analysis()
+                temp_mb[mode] = memory.temp_size_in_bytes / 2 ** 20 if memory else None
+            rows.append(dict(form_case, gflop={m: flops[m] / 1e9 for m in programs.MODES}, xla_temp_mb=temp_mb,
                              model_gb={m: roofline.propagation_bytes(form_case, m) / 1e9 for m in programs.MODES}))
-            _log(f"{case['config']} {case['height']}x{case['width']} {form}: {rows[-1]['gflop']}")
-    lines = ["# FLOPs and bytes of the propagation, per image (batch 1)", "",
+            _log(f"{case['config']} {case['height']}x{case['width']} {form}: {rows[-1]['gflop']}, {temp_mb} MB")
+    lines = ["# FLOPs, bytes and XLA temporaries of the propagation, per image (batch 1)", "",
              "FLOPs: XLA's cost analysis of the JAX program of each form, extrapolated over the T steps "
              "(`jaxdc.bench.programs.program_flops`); both implementations of a form run the same maths. Bytes: "
-             "the model of `jaxdc.bench.roofline`. Regenerate: `python benchmarks/bench_propagation.py "
-             "--flops-only`.", "",
-             "| config | H x W | form | GFLOP forward | GFLOP fwd+bwd | GB moved forward | GB moved fwd+bwd |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]
+             "the model of `jaxdc.bench.roofline`. XLA temp: the temporary buffers of the compiled JAX program "
+             "(default row blocks, no remat; CPU). Nothing here is timed, so the machine's load does not enter. "
+             "Regenerate: `python benchmarks/bench_propagation.py --counts-only`.", "",
+             "| config | H x W | form | GFLOP forward | GFLOP fwd+bwd | GB moved forward | GB moved fwd+bwd "
+             "| XLA temp MB forward | XLA temp MB fwd+bwd |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
+        temp = r["xla_temp_mb"]
         lines.append(f"| {report.shape_text(r)} | {r['height']}x{r['width']} | {r['form']} "
                      f"| {r['gflop']['forward']:.3g} | {r['gflop']['forward_backward']:.3g} "
-                     f"| {r['model_gb']['forward']:.3g} | {r['model_gb']['forward_backward']:.3g} |")
+                     f"| {r['model_gb']['forward']:.3g} | {r['model_gb']['forward_backward']:.3g} "
+                     f"| {temp['forward']:.0f} | {temp['forward_backward']:.0f} |")
     text = "\n".join(lines)
     print(text)
     print("saved:", *report.save_results({"machine": measure.machine_info(), "rows": rows}, text, args.out,
-                                         "propagation_flops"))
+                                         "propagation_counts"))
     return 0
 
 

@@ -56,15 +56,15 @@ def test_bad_arguments_exit_2_naming_the_value(script, capsys, argv, message):
     assert message in capsys.readouterr().err
 
 
-def test_flops_only_writes_both_forms_of_every_point(script, tmp_path):
-    assert script.main(["--flops-only", "--configs", "synthetic", "--sizes", "12x16", "--out", str(tmp_path)]) == 0
-    with open(tmp_path / "propagation_flops.json") as f:
+def test_counts_only_writes_both_forms_of_every_point(script, tmp_path):
+    assert script.main(["--counts-only", "--configs", "synthetic", "--sizes", "12x16", "--out", str(tmp_path)]) == 0
+    with open(tmp_path / "propagation_counts.json") as f:
         rows = {r["form"]: r for r in json.load(f)["rows"]}
     assert set(rows) == {"factored", "per_edge"}
     for mode in ("forward", "forward_backward"):
         assert rows["per_edge"]["gflop"][mode] > rows["factored"]["gflop"][mode] > 0
-        assert rows["factored"]["model_gb"][mode] > 0
-    assert "synthetic (k=8 C=16 h=16 L=2 r=3 T=3) | 12x16 | per_edge" in (tmp_path / "propagation_flops.md").read_text()
+        assert rows["factored"]["model_gb"][mode] > 0 and rows["factored"]["xla_temp_mb"][mode] > 0
+    assert "synthetic (k=8 C=16 h=16 L=2 r=3 T=3) | 12x16 | per_edge" in (tmp_path / "propagation_counts.md").read_text()
 
 
 def test_gpu_script_passes_options_the_script_knows_within_5_minutes(script):
