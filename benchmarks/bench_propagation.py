@@ -23,12 +23,11 @@ in pixels from the smallest size of the same row, exceeds --mem-budget-mb is ski
 then runs with per-step rematerialisation (ModelConfig.remat), the switch the model provides for that size.
 Repeats: 5 timed calls after a warm-up at 120x160 and 228x304, 1 without warm-up at 480x640, 3 after a warm-up
 elsewhere, 2 in the sweeps. --quick: one round at 48x64 of both configs and a 48x64 train step (a smoke run of
-the whole pipeline in a few minutes; its times say nothing about the shipped sizes; no GraphCSPN row, which
-needs 228x304).
+the whole pipeline; its times say nothing about the shipped sizes; no GraphCSPN row, which needs 228x304).
 
 Writes <name>.json (everything measured) and <name>.md (tables) to --out. --counts-only times nothing: it
 writes propagation_counts.{json,md}, the FLOPs, modelled bytes and XLA temporaries of both forms at every
-config and size (a few minutes of compilation; the counts do not depend on the machine's load).
+config and size (compilation only; the counts do not depend on the machine's load).
 """
 
 from __future__ import annotations
@@ -47,7 +46,7 @@ ROW_NAMES = {"jax-factored": ("jax", "factored"), "torch-factored": ("torch", "f
 SIZES = {"nyu": ((120, 160), (228, 304), (480, 640)), "synthetic": ((96, 128), (228, 304))}
 QUICK_SIZE = (48, 64)
 REPEATS = {(120, 160): 5, (228, 304): 5, (480, 640): 1}  # timed calls per size (3 elsewhere)
-WARMUP = {(480, 640): 0}  # untimed calls first (1 elsewhere): a 480x640 call takes minutes on 2 cores
+WARMUP = {(480, 640): 0}  # untimed calls first (1 elsewhere): the 480x640 calls are the longest of the run
 ROUNDS = {(228, 304): 3}  # alternated measurements per row (1 elsewhere)
 SWEEPS = {"k": (4, 8, 16), "channels": (16, 32, 64), "steps": (2, 6, 12)}
 SWEEP_ROWS = (("jax", "factored"), ("torch", "factored"))

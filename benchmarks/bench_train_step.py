@@ -6,9 +6,9 @@
 Each config's real jitted train step runs in its own process (`jaxdc.bench.train_step`: random batch of the
 config's shapes, compile time apart, `--steps` timed steps after a warm-up, images/s = batch / median step).
 
-The paper's NYU step (batch 12 at 228x304, ResNet-34, C = 32) needs tens of GB and minutes per step on a
-2-core CPU, so on CPU the NYU-sized config runs with --nyu-batch (default 1) and ModelConfig.remat (per-step
-rematerialisation of the propagation); gpu.sh passes --nyu-batch 12. Batch and remat are in every row.
+The paper's NYU step (batch 12 at 228x304, ResNet-34, C = 32) is sized for a GPU, so on CPU the NYU-sized
+config runs with --nyu-batch (default 1) and ModelConfig.remat (per-step rematerialisation of the
+propagation); gpu.sh passes --nyu-batch 12. Batch and remat are in every row.
 
 Writes train_step.json and train_step.md to --out.
 """
