@@ -7,15 +7,18 @@ import dataclasses
 
 @dataclasses.dataclass(frozen=True)
 class DataConfig:
-    dataset: str = "synthetic"  # "synthetic" (VOID layout, rendered by `jaxdc synth`), "void" or "nyu"
+    dataset: str = "synthetic"  # "synthetic" (VOID layout, rendered by `jaxdc synth`), "void", "nyu" or "tum"
     root: str = "data/synthetic"  # dataset root (for VOID/synthetic: the density folder with the list files)
     height: int = 96  # training crop height in pixels (static shape of every batch)
     width: int = 128  # training crop width in pixels
-    num_sparse: int = 500  # sparse points drawn per image where the dataset does not fix them (NYU)
+    num_sparse: int = 500  # sparse points drawn per image where the dataset does not fix them (NYU, TUM)
     adjacent_offsets: tuple[int, ...] = (-2, 2)  # adjacent frames j = i + offset, clipped to the sequence
     sparse_variant: str = ""  # VOID-layout sparse lists <split>_sparse_depth_<variant>.txt ("" = the plain list)
     pose_table: str = ""  # pose table joined to training samples ("" = <root>/poses_train.npz)
     train_split: str = "train"  # split the training iterator reads
+    # Validation split "val": the last this many sequences (VOID, synthetic) or scene folders (NYU) of the train
+    # list, held out of "train" (0 = none). Pose tables stay per list (poses_train.npz covers both).
+    val_scenes: int = 0
     augment: bool = True  # random crop / flip / scale and colour jitter on training samples
     # Random resize factor range (raised to cover the crop). Default no zoom: a zoom by s leaves ~1/s^2 of the
     # sparse points in the crop, and a network trained on sparser inputs than it is tested with over-corrects.

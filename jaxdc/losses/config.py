@@ -16,3 +16,9 @@ class LossConfig:
     step_weights: tuple[float, ...] = ()  # weight per propagation step output (auxiliary loss); () = all 1
     d0_weight: float = 1.0  # weight of Eq. 12 on the raw initial depth D0 (0 = propagation outputs only)
     sparse_holdout: float = 0.0  # fraction of sparse points hidden from the network each step, kept as targets
+    # "self": the paper's self-supervised Eq. 12. "gt_ceiling": DIAGNOSTIC only, MSE on every valid ground-truth
+    # pixel instead (jaxdc.losses docstring); refused for a paper-recipe config (`jaxdc.config.check_supervision`).
+    supervision: str = "self"
+
+
+SUPERVISION_MODES = ("self", "gt_ceiling")

@@ -1,4 +1,4 @@
-"""`jaxdc eval`: trained checkpoints and the classical baselines on one test split -> results and tables.
+"""`jaxdc eval`: trained checkpoints and the classical baselines on one split -> results and tables.
 
 Loading a checkpoint needs the training layer (`jaxdc.train.checkpoint.load_model`), which the
 evaluation library (`jaxdc.eval`) must not import; this module joins the two. What is evaluated and
@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 
 from jaxdc.config import Config
-from jaxdc.eval.evaluate import Network, evaluate_networks, write_results
+from jaxdc.eval.evaluate import Network, evaluate_networks, network_label, write_results
 
 
 def _labels(paths: list[str], configs: list[Config]) -> list[str]:
@@ -29,14 +29,14 @@ def load_networks(checkpoints: list[str]) -> list[Network]:
 
     loaded = [load_model(path) for path in checkpoints]
     labels = _labels(list(checkpoints), [config for _, config in loaded])
-    return [Network(label, config, model, os.fspath(path))
+    return [Network(network_label(label, config), config, model, os.fspath(path))
             for label, (model, config), path in zip(labels, loaded, checkpoints)]
 
 
 def run_eval_command(checkpoints: list[str], data: str, protocol: str | None = None,
-                     sparsity: tuple[int, ...] | None = None, out: str = "eval") -> int:
+                     sparsity: tuple[int, ...] | None = None, split: str | None = None, out: str = "eval") -> int:
     """The `jaxdc eval` command: evaluate, write results.json + tables.md, print the tables."""
-    record = evaluate_networks(load_networks(checkpoints), data, protocol, sparsity)
+    record = evaluate_networks(load_networks(checkpoints), data, protocol, sparsity, split)
     json_path, md_path = write_results(record, out)
     with open(md_path) as f:
         print(f.read())
