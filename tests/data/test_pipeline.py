@@ -160,8 +160,7 @@ def test_a_table_of_other_offsets_is_refused_naming_both(void_root):
     fake = FakePoses(table_reader)
     pairs = sorted({(table_reader.frame_key(i), table_reader.frame_key(j)) for i in range(len(table_reader))
                     for j in table_reader.adjacent_index(i)})
-    keys = [table_reader.frame_key(i) for i in range(len(table_reader))]
-    PoseTable.from_rows(DatasetId.of(void_root, "train", keys), {"adjacent_offsets": [-2, 2]}, [],
+    PoseTable.from_rows(DatasetId.of_reader(table_reader, "train"), {"adjacent_offsets": [-2, 2]}, [],
                         [(a, b, *fake.lookup(a, b), {"status": "ok"}) for a, b in pairs]).save(path)
     config = make_config(void_root, pose_table=path)  # training pairs neighbours: offsets (-1, 1)
     with pytest.raises(PoseTableMismatch, match=r"no pose for frame .*made for adjacent offsets \(-2, 2\), "
