@@ -26,7 +26,7 @@ class TrainConfig:
         """Values no run can use (`jaxdc.field_checks`); [] when the section is usable."""
         checks = FieldChecks("train", self)
         checks.at_least(1, "batch_size", "log_every", "checkpoint_every", "max_checkpoints", "max_nonfinite_steps")
-        checks.at_least(0, "num_steps", "diagnostics_images")
+        checks.at_least(0, "num_steps", "lr_halving_steps", "diagnostics_images")
         checks.positive("learning_rate", "lr_halving_epochs", "epochs")
         checks.require("workdir", bool(self.workdir.strip()), "must name a folder")
         return checks.problems
