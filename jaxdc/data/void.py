@@ -20,6 +20,10 @@ Sparse variants (synthetic data, see `jaxdc.data.synth`): `sparse_variant="unifo
 lists `<split>_sparse_depth_uniform_200.txt` and `<split>_validity_map_uniform_200.txt`; None reads the
 plain `<split>_sparse_depth.txt` / `<split>_validity_map.txt`.
 
+Validation split (`val_scenes` = V > 0): the last V sequences of the train list (in order of first appearance)
+form split "val", read from the train list files; split "train" then leaves them out. Whole sequences are
+held out, so no validation frame is an adjacent frame of a training one. Split "test" is unaffected.
+
 Adjacency: frames of one sequence (same `<seq>` folder) in list order; frame j = i + offset, clipped
 to the sequence. Where clipping would give the frame itself (the first frame with a negative offset,
 the last with a positive one) the opposite offset is used instead, so an adjacent frame always differs
@@ -68,6 +72,25 @@ def adjacent_table(sequence_of: Sequence[str], offsets: Sequence[int], source: s
     return table
 
 
+def validation_sequences(sequences: Sequence[str], val_scenes: int, source: str) -> set[str]:
+    """The held-out sequences of a train list: the last `val_scenes` distinct names of `sequences` (in order of
+    first appearance). Raises InputDataError naming `source` unless 0 < val_scenes < number of sequences."""
+    names = list(dict.fromkeys(sequences))
+    if not 0 < val_scenes < len(names):
+        raise InputDataError(source, f"cannot hold out data.val_scenes={val_scenes} of its {len(names)} sequences "
+                                     "for validation (needs 1 .. sequences - 1; train keeps the rest)")
+    return set(names[-val_scenes:])
+
+
+def split_source(split: str, val_scenes: int, source: str) -> str:
+    """The split whose files hold `split`: "val" is held out of "train" (InputDataError when val_scenes is 0)."""
+    if split != "val":
+        return split
+    if val_scenes < 1:
+        raise InputDataError(source, "no validation split: set data.val_scenes (sequences held out of train)")
+    return "train"
+
+
 class SequenceFrames:
     """The reader interface VoidDataset and NyuDataset share: frames named by key, in sequences, with adjacency.
 
@@ -99,7 +122,7 @@ class VoidDataset(SequenceFrames):
     """
 
     def __init__(self, root: str | os.PathLike, split: str, adjacent_offsets: Sequence[int] = (-10, 10),
-                 sparse_variant: str | None = None):
+                 sparse_variant: str | None = None, val_scenes: int = 0):
         self.root = os.path.abspath(os.fspath(root))
         self.split = split
         self.adjacent_offsets = tuple(int(o) for o in adjacent_offsets)
@@ -107,6 +130,7 @@ class VoidDataset(SequenceFrames):
         if not os.path.isdir(self.root):
             raise InputDataError(self.root, "dataset root not found")
         variant = sparse_variant or None
+        self._list_split = split_source(split, val_scenes, self.root)
         self._list_files: dict[str, str] = {}  # role -> list file actually read
         self._images = self._read_list(layout.IMAGE, required=True)
         self._sparse = self._read_list(layout.SPARSE_DEPTH, required=True, variant=variant)
@@ -116,6 +140,9 @@ class VoidDataset(SequenceFrames):
         self._poses = self._read_list(layout.ABSOLUTE_POSE, required=False)
         self._check_parallel()
         image_list = self._list_files[layout.IMAGE]
+        if self._list_split == "train" and (split == "val" or val_scenes > 0):
+            self._hold_out(validation_sequences([os.path.basename(_sequence_dir(p)) for p in self._images],
+                                                val_scenes, image_list), keep=split == "val")
         sequence_dirs = [_sequence_dir(p) for p in self._images]
         sequences = [os.path.basename(d) for d in sequence_dirs]
         self._keys = [f"{seq}/{_stem(p)}" for seq, p in zip(sequences, self._images)]
@@ -132,9 +159,9 @@ class VoidDataset(SequenceFrames):
     # -- list files ---------------------------------------------------------------------------------------
 
     def _read_list(self, role: str, required: bool, variant: str | None = None) -> list[str] | None:
-        """Entries of the list `<root>/<split>_<role>[_<variant>].txt` as paths, or None if the optional
-        list is absent."""
-        path = os.path.join(self.root, layout.list_file_name(self.split, role, variant))
+        """Entries of the list `<root>/<split>_<role>[_<variant>].txt` as paths (the train lists for split
+        "val"), or None if the optional list is absent."""
+        path = os.path.join(self.root, layout.list_file_name(self._list_split, role, variant))
         if not os.path.isfile(path):
             if required:
                 raise InputDataError(path, "list file not found (expected the VOID layout: "
@@ -172,11 +199,23 @@ class VoidDataset(SequenceFrames):
                     raise InputDataError(list_path, f"line {k + 1} ({other}) does not match the image list "
                                                     f"({image}): the lists must be parallel")
 
+    def _hold_out(self, held: set[str], keep: bool) -> None:
+        """Keeps the list entries of the `held` sequences (keep=True, split "val") or of the others (train)."""
+        chosen = [k for k, p in enumerate(self._images) if (os.path.basename(_sequence_dir(p)) in held) == keep]
+        for name in ("_images", "_sparse", "_intrinsics", "_validity", "_gt", "_poses"):
+            paths = getattr(self, name)
+            if paths is not None:
+                setattr(self, name, [paths[k] for k in chosen])
+
     # -- public API (and SequenceFrames': len, frame_key, adjacent_index) ---------------------------------
 
     def image_path(self, i: int) -> str:
         """Path of frame i's image file (what error messages about frame i name)."""
         return self._images[i]
+
+    def source_files(self, i: int) -> tuple[str, ...]:
+        """The files a pose of frame i is computed from: image, sparse depth and (if listed) validity map."""
+        return (self._images[i], self._sparse[i]) + ((self._validity[i],) if self._validity is not None else ())
 
     def intrinsics(self, i: int) -> np.ndarray:
         """K of frame i: (3,3) float32 (read once per K.txt)."""
@@ -194,17 +233,18 @@ class VoidDataset(SequenceFrames):
         del rng
         rgb = io.read_rgb(self._images[i])
         shape = rgb.shape[:2]
-        sparse = io.check_depth(io.read_depth(self._sparse[i]), self._sparse[i], shape)
-        if self._validity is not None:
-            validity = io.read_validity(self._validity[i])
-            _check_shape(validity, shape, self._validity[i])
+        sparse = io.read_depth(self._sparse[i])
+        validity = io.read_validity(self._validity[i]) if self._validity is not None else None
+        gt = io.read_depth(self._gt[i]) if self._gt is not None else None
+        _check_sizes({path: array.shape[:2] for path, array in ((self._images[i], rgb), (self._sparse[i], sparse),
+                      (self._validity[i] if validity is not None else None, validity),
+                      (self._gt[i] if gt is not None else None, gt)) if array is not None})
+        sparse = io.check_depth(sparse, self._sparse[i])
+        if validity is not None:
             sparse = sparse * validity  # a depth value the validity map rejects is not a measurement
         else:
             validity = (sparse > 0).astype(np.float32)
-        if self._gt is not None:
-            gt = io.check_depth(io.read_depth(self._gt[i]), self._gt[i], shape)
-        else:
-            gt = np.zeros(shape, np.float32)
+        gt = io.check_depth(gt, self._gt[i]) if gt is not None else np.zeros(shape, np.float32)
         pose_path = self._poses[i]
         return {
             "rgb": rgb,
@@ -226,6 +266,22 @@ def _stem(path: str) -> str:
     return os.path.splitext(os.path.basename(path))[0]
 
 
-def _check_shape(array: np.ndarray, shape: tuple[int, int], source: str) -> None:
-    if array.shape[:2] != tuple(shape):
-        raise InputDataError(source, f"has shape {array.shape[:2]}, expected {tuple(shape)} (the image's)")
+def _check_sizes(sizes: dict[str, tuple[int, int]]) -> None:
+    """InputDataError unless a frame's files (path -> (H, W), the image first) share one size.
+
+    The file whose size differs from all the others is blamed; with only an image and a sparse map, or
+    no majority, the image is named together with the file that disagrees with it.
+    """
+    counts = collections.Counter(sizes.values())
+    if len(counts) == 1:
+        return
+    (common, count), = counts.most_common(1)
+    odd = [path for path, size in sizes.items() if size != common]
+    if count > 1 and len(odd) == 1:
+        others = ", ".join(os.path.basename(os.path.dirname(p)) for p in sizes if p != odd[0])
+        raise InputDataError(odd[0], f"is {sizes[odd[0]][0]}x{sizes[odd[0]][1]} pixels, but the frame's other "
+                                     f"files ({others}) are {common[0]}x{common[1]}")
+    image, (height, width) = next(iter(sizes.items()))
+    other = next(path for path, size in sizes.items() if size != (height, width))
+    raise InputDataError(image, f"image is {height}x{width} pixels, but {other} is "
+                                f"{sizes[other][0]}x{sizes[other][1]} (a frame's files must match)")

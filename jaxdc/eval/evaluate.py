@@ -10,7 +10,9 @@ Rows of every table: the classical baselines (nearest, linear, morphological, an
 interpolation the network is fed when `model.scaffold` is on), then for each checkpoint its D0 (the encoder-decoder's depth before propagation) and its final prediction.
 Output: `<out>/results.json` (every number, plus the tables as records) and `<out>/tables.md`:
 one comparison table (paper Table 1/2) per sparsity; with several checkpoints an ablation table
-(Table 3/4) per sparsity; with several sparsities a sparsity table (Table 5/6).
+(Table 3/4) per sparsity; with several sparsities a sparsity table (Table 5/6). With `eval.diagnostics`
+(default on) also each network's propagation diagnostics per sparsity (`jaxdc.model.diagnostics`: per
+step the mean depth change, self weight and attention entropy), one more pass over the batches.
 """
 
 from __future__ import annotations
@@ -28,11 +30,15 @@ from flax import nnx
 from jaxdc.config import Config, config_to_dict
 from jaxdc.errors import InputDataError
 from jaxdc.eval.baselines import BASELINE_LABELS, BASELINES
-from jaxdc.eval.metrics import MetricAccumulator, Protocol, get_protocol
-from jaxdc.eval.tables import Table, ablation_table, comparison_table, sparsity_table, tables_markdown
-from jaxdc.model import scaffold_depth
+from jaxdc.eval.metrics import EdgeBand, MetricAccumulator, Protocol, get_protocol
+from jaxdc.eval.tables import Table, ablation_table, comparison_table, propagation_table, sparsity_table, \
+    tables_markdown
+from jaxdc.model import diagnostics, scaffold_depth
 
 D0_SUFFIX = " D0 (no propagation)"
+# Rows of a network trained with the supervised ceiling (loss.supervision = "gt_ceiling"): a diagnostic.
+CEILING_SUFFIX = " [diagnostic: GT-supervised ceiling]"
+CEILING_TYPE = "GT (diagnostic)"
 
 
 @dataclasses.dataclass
@@ -48,6 +54,11 @@ class Network:
     def forward(self) -> Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
         """`make_forward(model)` of this network, split once and reused by every evaluation."""
         return make_forward(self.model)
+
+    @property
+    def is_ceiling(self) -> bool:
+        """Trained on ground truth (the supervised-ceiling diagnostic), not self-supervised."""
+        return self.config.loss.supervision == "gt_ceiling"
 
     def flags(self) -> dict[str, bool]:
         """The ablation switches of paper Table 3 for this network."""
@@ -99,7 +110,8 @@ def classical_rows(networks: list[Network]) -> dict[str, Callable]:
 
 
 def evaluate_batches(batches: Iterable[dict[str, np.ndarray]], networks: list[Network], protocol: Protocol,
-                     baselines: dict[str, Callable] | None = None) -> dict[str, MetricAccumulator]:
+                     baselines: dict[str, Callable] | None = None, band: EdgeBand | None = None
+                     ) -> dict[str, MetricAccumulator]:
     """Scores every method on every batch.
 
     Args:
@@ -108,14 +120,14 @@ def evaluate_batches(batches: Iterable[dict[str, np.ndarray]], networks: list[Ne
       networks: the trained networks (each gives a D0 row and a final row).
       protocol: valid range and units.
       baselines: row label -> fill function (sparse (H,W), rgb) -> (H,W); default: `classical_rows(networks)`.
+      band: the ground-truth edge band of the edge metrics (default `EdgeBand()`).
     Returns:
       {row label: accumulator}, in table order: baselines, then per network D0 and final.
     """
     baselines = classical_rows(networks) if baselines is None else baselines
-    scores = {label: MetricAccumulator(protocol) for label in baselines}
-    for net in networks:
-        scores[net.label + D0_SUFFIX] = MetricAccumulator(protocol)
-        scores[net.label] = MetricAccumulator(protocol)
+    band = EdgeBand() if band is None else band
+    labels = list(baselines) + [label for net in networks for label in (net.label + D0_SUFFIX, net.label)]
+    scores = {label: MetricAccumulator(protocol, band) for label in labels}
     for batch in batches:
         # Padded rows (index -1) only fill the last batch up to the fixed jit shape: not scored.
         n = int(np.sum(np.asarray(batch["index"]) >= 0))
@@ -127,6 +139,27 @@ def evaluate_batches(batches: Iterable[dict[str, np.ndarray]], networks: list[Ne
             scores[net.label + D0_SUFFIX].add_batch(d0[:n], batch["gt"][:n])
             scores[net.label].add_batch(final[:n], batch["gt"][:n])
     return scores
+
+
+def diagnose_batches(batches: Iterable[dict[str, np.ndarray]], networks: list[Network]) -> dict[str, dict]:
+    """Each network's propagation diagnostics on the batches of `evaluate_batches` (padding rows left out).
+
+    Returns {network label: {"num_images": n, name: [mean over images of step t, for t = 1 .. T]}} for every
+    name in `diagnostics.DIAGNOSTIC_NAMES` (change_m in metres).
+    """
+    per_image = {net.label: {name: [] for name in diagnostics.DIAGNOSTIC_NAMES} for net in networks}
+    for batch in batches:
+        n = int(np.sum(np.asarray(batch["index"]) >= 0))
+        for net in networks:
+            values = diagnostics.diagnose(net.model, batch["rgb"], batch["sparse"], batch["K"])
+            for name, rows in per_image[net.label].items():
+                rows.append(values[name][:n])
+    summary = {}
+    for label, values in per_image.items():
+        stacked = {name: np.concatenate(rows) for name, rows in values.items()}
+        summary[label] = {"num_images": len(stacked["change_m"]),
+                          **{name: [float(v) for v in rows.mean(axis=0)] for name, rows in stacked.items()}}
+    return summary
 
 
 def evaluate_networks(networks: list[Network], data: str, protocol: str | None = None,
@@ -145,25 +178,32 @@ def evaluate_networks(networks: list[Network], data: str, protocol: str | None =
     protocol_ = get_protocol(protocol or first.eval.protocol)
     sparsities = tuple(sparsity or first.eval.sparsity)
     split = split or first.eval.split
-    entries = []
-    for points in sparsities:
-        batches = make_eval_batches(first, data, split, points)
-        for label, acc in evaluate_batches(batches, networks, protocol_).items():
+    band = EdgeBand(first.eval.edge_threshold, first.eval.edge_band_px)
+    # Every sparsity's files are opened before any is evaluated: a missing one fails in seconds, not
+    # after the others have run (and nothing is written then).
+    batches_of = {points: make_eval_batches(first, data, split, points) for points in sparsities}
+    entries, diagnosed = [], []
+    for points, batches in batches_of.items():
+        if first.eval.diagnostics:
+            checkpoints = {net.label: net.checkpoint for net in networks}
+            diagnosed += [{"method": label, "sparsity": points, "checkpoint": checkpoints[label], **values}
+                          for label, values in diagnose_batches(batches, networks).items()]
+        for label, acc in evaluate_batches(batches, networks, protocol_, band=band).items():
             net = next((n for n in networks if label in (n.label, n.label + D0_SUFFIX)), None)
             entries.append({
                 "method": label, "sparsity": points, "num_images": acc.count, "skipped_images": acc.skipped,
                 "kind": "classical" if net is None else ("d0" if label.endswith(D0_SUFFIX) else "network"),
-                "type": "classical" if net is None else "U",
+                "type": "classical" if net is None else (CEILING_TYPE if net.is_ceiling else "U"),
                 "checkpoint": None if net is None else net.checkpoint,
                 "flags": None if net is None else net.flags(),
                 "metrics": acc.mean(),
             })
     record = {
         "data": os.fspath(data), "split": split, "protocol": dataclasses.asdict(protocol_),
-        "sparsities": list(sparsities),
+        "sparsities": list(sparsities), "edge_band": dataclasses.asdict(band),
         "networks": [{"label": n.label, "checkpoint": n.checkpoint, "flags": n.flags(),
                       "config": config_to_dict(n.config)} for n in networks],
-        "results": entries,
+        "results": entries, "diagnostics": diagnosed,
     }
     record["tables"] = [t.to_dict() for t in build_tables(record)]
     return record
@@ -172,7 +212,7 @@ def evaluate_networks(networks: list[Network], data: str, protocol: str | None =
 def build_tables(record: dict[str, Any], dataset: str | None = None) -> list[Table]:
     """The paper-style tables of a results record (see the module docstring for which)."""
     protocol = Protocol(**record["protocol"])
-    dataset = dataset or f"{os.path.basename(os.path.normpath(record['data']))} ({record['split']} split)"
+    dataset = dataset or _dataset_label(record)
     entries = record["results"]
     sparsities = record["sparsities"]
     num_images = max(e["num_images"] for e in entries)
@@ -187,16 +227,37 @@ def build_tables(record: dict[str, Any], dataset: str | None = None) -> list[Tab
             tables.append(ablation_table(rows, protocol, num_images, points, dataset))
     if len(sparsities) > 1:
         tables.append(sparsity_table(entries, protocol, num_images, dataset))
+    if "edge_band" in record:
+        note = EdgeBand(**record["edge_band"]).describe()
+        for table in tables:
+            table.caption = f"{table.caption} {note[0].upper()}{note[1:]}."
     return tables
 
 
+def _dataset_label(record: dict[str, Any]) -> str:
+    return f"{os.path.basename(os.path.normpath(record['data']))} ({record['split']} split)"
+
+
+def diagnostics_markdown(record: dict[str, Any]) -> str:
+    """The propagation-diagnostics tables of a results record ("" when it has none)."""
+    protocol = Protocol(**record["protocol"])
+    return "\n".join(propagation_table(entry, protocol, _dataset_label(record))
+                     for entry in record.get("diagnostics", []))
+
+
 def write_results(record: dict[str, Any], out: str | os.PathLike, heading: str = "Evaluation") -> tuple[str, str]:
-    """Writes `<out>/results.json` and `<out>/tables.md`; returns both paths."""
+    """Writes `<out>/results.json` and `<out>/tables.md` (tables, then the diagnostics); returns both paths."""
     os.makedirs(out, exist_ok=True)
     json_path = os.path.join(out, "results.json")
     md_path = os.path.join(out, "tables.md")
     with open(json_path, "w") as f:
         json.dump(record, f, indent=2, sort_keys=True)
     with open(md_path, "w") as f:
-        f.write(tables_markdown(build_tables(record), heading=heading))
+        f.write("\n".join(part for part in (tables_markdown(build_tables(record), heading=heading),
+                                            diagnostics_markdown(record)) if part))
     return json_path, md_path
+
+
+def network_label(label: str, config: Config) -> str:
+    """A network's row label: `label`, marked as a diagnostic when it was trained with the supervised ceiling."""
+    return label + CEILING_SUFFIX if config.loss.supervision == "gt_ceiling" else label

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import math
+
+from jaxdc.field_checks import FieldChecks
 
 
 @dataclasses.dataclass(frozen=True)
@@ -16,3 +19,21 @@ class LossConfig:
     step_weights: tuple[float, ...] = ()  # weight per propagation step output (auxiliary loss); () = all 1
     d0_weight: float = 1.0  # weight of Eq. 12 on the raw initial depth D0 (0 = propagation outputs only)
     sparse_holdout: float = 0.0  # fraction of sparse points hidden from the network each step, kept as targets
+    # "self": the paper's self-supervised Eq. 12. "gt_ceiling": DIAGNOSTIC only, MSE on every valid ground-truth
+    # pixel instead (jaxdc.losses docstring); refused for a paper-recipe config (`jaxdc.config.check_supervision`).
+    supervision: str = "self"
+
+    def problems(self) -> list[str]:
+        """Values no run can use (`jaxdc.field_checks`); [] when the section is usable (`supervision` is
+        checked by `jaxdc.config.check_supervision`, which also knows the paper-recipe rule)."""
+        checks = FieldChecks("loss", self)
+        checks.non_negative("sparse_weight", "gamma_photometric", "gamma_smoothness", "d0_weight")
+        checks.positive("intensity_scale")
+        checks.at_least(1, "photometric_scales")
+        checks.fraction("sparse_holdout")
+        checks.require("step_weights", all(math.isfinite(w) and w >= 0 for w in self.step_weights),
+                       "must be finite weights >= 0")
+        return checks.problems
+
+
+SUPERVISION_MODES = ("self", "gt_ceiling")

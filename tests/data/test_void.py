@@ -143,14 +143,30 @@ def test_bad_files_are_reported_at_load(tmp_path, write_void_release):
     dataset = VoidDataset(root, "train", (-1, 1))
     with pytest.raises(InputDataError, match=f"{ts}.png: file not found"):
         dataset.load(1)
-    with pytest.raises(InputDataError, match="ground_truth.*has shape \\(5, 8\\), expected \\(6, 8\\)"):
+    with pytest.raises(InputDataError, match="ground_truth/[^:]*: is 5x8 pixels, but the frame's other files "
+                                             r"\(image, sparse_depth, validity_map\) are 6x8"):
         dataset.load(2)
-    with pytest.raises(InputDataError, match="sparse_depth.*has shape \\(6, 7\\), expected \\(6, 8\\)"):
+    with pytest.raises(InputDataError, match="sparse_depth/[^:]*: is 6x7 pixels"):
         dataset.load(3)
-    with pytest.raises(InputDataError, match="validity_map.*has shape \\(7, 8\\), expected \\(6, 8\\)"):
+    with pytest.raises(InputDataError, match="validity_map/[^:]*: is 7x8 pixels"):
         dataset.load(4)
     with pytest.raises(InputDataError, match="seqB.K.txt: last row of K"):
         dataset.load(6)
+
+
+def test_a_wrongly_sized_image_is_blamed_not_its_sparse_file(tmp_path, write_void_release):
+    root, frames = write_void_release(tmp_path)
+    seq, ts = frames[0]["key"].split("/")
+    cv2.imwrite(os.path.join(root, "data", seq, "image", ts + ".png"), np.zeros((5, 8, 3), np.uint8))
+    with pytest.raises(InputDataError, match=f"image/{ts}.png: is 5x8 pixels, but the frame's other files "
+                                             r"\(sparse_depth, validity_map, ground_truth\) are 6x8"):
+        VoidDataset(root, "train", (-1, 1)).load(0)
+    os.remove(os.path.join(root, "train_validity_map.txt"))
+    os.remove(os.path.join(root, "train_ground_truth.txt"))
+    # one image against one sparse map: no majority, so both are named
+    with pytest.raises(InputDataError, match=f"image/{ts}.png: image is 5x8 pixels, but .*sparse_depth/{ts}.png is "
+                                             "6x8"):
+        VoidDataset(root, "train", (-1, 1)).load(0)
 
 
 def test_reads_the_synthetic_dataset(tmp_path):
@@ -169,3 +185,27 @@ def test_reads_the_synthetic_dataset(tmp_path):
     assert mask.sum() == 12 * 16
     np.testing.assert_array_equal(sample["sparse"][mask], sample["gt"][mask])
     assert (test.load(0)["sparse"] > 0).sum() == 150
+
+
+def test_validation_split_holds_out_the_last_sequences_of_train(tmp_path, write_void_release):
+    root, frames = write_void_release(tmp_path, sequences=(("seqA", 3), ("seqB", 3), ("seqC", 2)))
+    whole = VoidDataset(root, "train", adjacent_offsets=(-1, 1))
+    train = VoidDataset(root, "train", adjacent_offsets=(-1, 1), val_scenes=1)
+    val = VoidDataset(root, "val", adjacent_offsets=(-1, 1), val_scenes=1)
+    keys = lambda d: [d.frame_key(i) for i in range(len(d))]  # noqa: E731
+    assert keys(whole) == [f["key"] for f in frames]
+    assert keys(val) == [f["key"] for f in frames if f["key"].startswith("seqC/")]
+    assert keys(train) == [f["key"] for f in frames if not f["key"].startswith("seqC/")]
+    assert val.adjacent_index(0) == (1, 1)  # adjacency within the held-out list
+    np.testing.assert_array_equal(val.load(1)["gt"][..., 0] * 256, frames[-1]["gt16"])  # its own files
+    two = VoidDataset(root, "val", adjacent_offsets=(-1, 1), val_scenes=2)
+    assert {k.split("/")[0] for k in keys(two)} == {"seqB", "seqC"}  # negative control: the count matters
+
+
+@pytest.mark.parametrize("val_scenes, split, problem", [(0, "val", "no validation split"),
+                                                        (3, "train", "cannot hold out data.val_scenes=3 of its 3")])
+def test_validation_split_without_held_out_or_remaining_sequences_is_refused(tmp_path, write_void_release,
+                                                                            val_scenes, split, problem):
+    root, _ = write_void_release(tmp_path, sequences=(("seqA", 3), ("seqB", 3), ("seqC", 2)))
+    with pytest.raises(InputDataError, match=problem):
+        VoidDataset(root, split, adjacent_offsets=(-1, 1), val_scenes=val_scenes)
