@@ -147,6 +147,9 @@ def _train_parser(sub) -> None:
     p = sub.add_parser("train", help="self-supervised training (jitted step, JSON metrics, checkpoints)")
     _add_config_args(p)
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in the workdir")
+    p.add_argument("--init", metavar="CHECKPOINT", default=None,
+                   help="fine-tune: start from this checkpoint's network (fresh optimiser, step 0); the same as "
+                        "--set train.init_checkpoint=CHECKPOINT")
     _add_allow_config_change(p)
     p.set_defaults(run=_run_train)
 
@@ -159,6 +162,9 @@ def _add_allow_config_change(p: argparse.ArgumentParser) -> None:
 
 def _run_train(args) -> int:
     config = _load_config(args)
+    if args.init is not None:
+        from jaxdc.config import apply_overrides
+        config = apply_overrides(config, [f"train.init_checkpoint={os.path.abspath(args.init)!r}"])
     from jaxdc.train.loop import train
     train(config, resume=args.resume, allow_config_change=args.allow_config_change)
     return 0

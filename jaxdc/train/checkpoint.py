@@ -27,6 +27,7 @@ mean the newest good step.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import shutil
@@ -39,7 +40,7 @@ import orbax.checkpoint as ocp
 from flax import nnx
 
 from jaxdc.config import Config, config_from_dict, config_to_dict
-from jaxdc.errors import InputDataError, TrainingDiverged
+from jaxdc.errors import ConfigError, InputDataError, TrainingDiverged
 from jaxdc.train.state import TrainState, build_model
 
 CHECKPOINTS = "checkpoints"  # subfolder of the workdir
@@ -259,3 +260,37 @@ def load_model(checkpoint_dir: str | os.PathLike) -> tuple[nnx.Module, Config]:
     finally:
         manager.close()
     raise InputDataError(directory, "no usable checkpoint: " + "; ".join(problems))
+
+
+def _parameter_shapes(model: nnx.Module) -> list[tuple[str, tuple[int, ...], str]]:
+    """(path, shape, dtype) of every nnx.Param of `model`, in path order."""
+    flat = jax.tree_util.tree_flatten_with_path(nnx.state(model, nnx.Param))[0]
+    return [(jax.tree_util.keystr(path), tuple(leaf.shape), str(leaf.dtype)) for path, leaf in flat]
+
+
+def initial_model(config: Config) -> nnx.Module:
+    """The network a fresh run of `config` starts from: `build_model(config)`, or, with
+    config.train.init_checkpoint, that checkpoint's network (fine-tuning).
+
+    The checkpoint's parameters must have the shapes `config.model` builds (ConfigError naming the model
+    fields that differ otherwise); model fields that leave the parameters' shapes alone (e.g. `remat`,
+    `propagation_block_pixels`, `d0_log_range`) take the current config's values, with a note on stderr.
+    """
+    model = build_model(config)
+    path = config.train.init_checkpoint
+    if not path:
+        return model
+    loaded, stored = load_model(path)
+    differing = {f.name: (getattr(stored.model, f.name), getattr(config.model, f.name))
+                 for f in dataclasses.fields(config.model)
+                 if getattr(stored.model, f.name) != getattr(config.model, f.name)}
+    named = ", ".join(f"model.{name}: {old!r} there, {new!r} here" for name, (old, new) in differing.items())
+    if _parameter_shapes(loaded) != _parameter_shapes(model):
+        why = named or "the parameter shapes differ"
+        raise ConfigError(f"train.init_checkpoint {path}: its network does not fit this config's ({why}); "
+                          "fine-tune with the model section it was trained with")
+    if differing:
+        print(f"train.init_checkpoint {path}: same parameters, but {named}; this run uses the values here",
+              file=sys.stderr)
+    nnx.update(model, nnx.state(loaded, nnx.Param))
+    return model

@@ -21,6 +21,9 @@ class TrainConfig:
     max_checkpoints: int = 2  # checkpoints kept on disk
     max_nonfinite_steps: int = 5  # training stops after this many consecutive steps with a non-finite loss/gradient
     workdir: str = "runs/synthetic"  # metrics.jsonl, checkpoints/ and config.json go here
+    # Fine-tuning: a fresh run starts from this checkpoint's network (a workdir, its checkpoints/ or one step)
+    # with a fresh optimiser at step 0; "" = from the config's random initialisation. Ignored on --resume.
+    init_checkpoint: str = ""
 
     def problems(self) -> list[str]:
         """Values no run can use (`jaxdc.field_checks`); [] when the section is usable."""

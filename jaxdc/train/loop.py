@@ -49,9 +49,9 @@ from jaxdc.errors import ConfigError, InputDataError, Interrupted, TrainingDiver
 from jaxdc.interrupts import StopRequests
 from jaxdc.model import diagnostics
 from jaxdc.train import distributed
-from jaxdc.train.checkpoint import CHECKPOINTS, Checkpointer
+from jaxdc.train.checkpoint import CHECKPOINTS, Checkpointer, initial_model
 from jaxdc.train.resume import check_resume_config
-from jaxdc.train.state import build_model, create_train_state, schedule_warning
+from jaxdc.train.state import create_train_state, schedule_warning
 from jaxdc.train.step import optimizer_and_step, step_inputs
 from jaxdc.train.workdir_lock import WorkdirLock
 
@@ -192,7 +192,7 @@ def _train(config: Config, checkpointer: Checkpointer, workdir: str, logging: bo
         warnings.warn(starved, stacklevel=2)
     mesh = distributed.training_mesh(config.train.batch_size)  # None with one device
     optimizer, train_step = optimizer_and_step(config.train, epoch_steps, config.loss)
-    state = create_train_state(build_model(config), optimizer, config.seed)
+    state = create_train_state(initial_model(config), optimizer, config.seed)
     if mesh is not None:
         train_step = distributed.sharded_train_step(optimizer, config.loss, mesh)
         state = distributed.replicate(state, mesh)

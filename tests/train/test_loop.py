@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 
@@ -130,3 +131,32 @@ def test_metrics_lines_hold_the_propagation_diagnostics_of_the_logged_batch(runs
     other = step_inputs(next(make_train_iterator(config, start_step=0)))  # negative control: another batch
     wrong = diagnostics.log_record(diagnostics.diagnose(model, *(other[k][:images] for k in ("rgb", "sparse", "K"))))
     assert not np.isclose(last["prop1_change_m"], wrong["prop1_change_m"], rtol=1e-5)
+
+
+def test_init_checkpoint_starts_a_fresh_run_from_a_trained_network(runs, tmp_path, capsys):
+    from jaxdc.train.checkpoint import initial_model
+    from jaxdc.train.state import build_model
+    from tiny_setup import replace_train
+
+    trained, _ = load_model(runs["full_dir"])
+    config = replace_train(tiny_config(runs["root"], str(tmp_path / "tuned")), init_checkpoint=runs["full_dir"])
+    started = initial_model(config)
+    for a, b in zip(variables(started), variables(trained)):
+        np.testing.assert_array_equal(a, b)
+    # Control: the same config without init_checkpoint starts from the seed's initialisation, which training moved.
+    fresh = variables(build_model(config))
+    assert max(float(np.abs(a - b).max()) for a, b in zip(fresh, variables(trained))) > 1e-4
+    # A model field that leaves the shapes alone is taken from the current config, with a note.
+    remat = dataclasses.replace(config, model=dataclasses.replace(config.model, remat=True))
+    initial_model(remat)
+    assert "model.remat: False there, True here" in capsys.readouterr().err
+    # A network of other shapes is refused, naming the field.
+    wider = dataclasses.replace(config, model=dataclasses.replace(config.model, mlp_hidden=16))
+    with pytest.raises(ConfigError, match="model.mlp_hidden: 8 there, 16 here"):
+        initial_model(wider)
+    # The loop uses it. Same seed, so the same first batch: without init_checkpoint the first loss would equal
+    # the uninterrupted run's first loss bit for bit (fresh initialisation, deterministic step); from the
+    # trained network it differs.
+    summary = loop.train(replace_train(config, num_steps=1, checkpoint_every=1))
+    first = read_lines(summary["workdir"])[0]
+    assert first["step"] == 1 and first["loss"] != read_lines(runs["full_dir"])[0]["loss"]
