@@ -214,12 +214,15 @@ def _run_ablate(args) -> int:
 
 
 def _complete_parser(sub) -> None:
-    p = sub.add_parser("complete", help="complete one image: 16-bit depth PNG, colour map, coloured .ply")
-    p.add_argument("--rgb", required=True, help="RGB image (PNG/JPEG)")
-    p.add_argument("--sparse", required=True, help="sparse depth, 16-bit PNG, metres x 256, 0 = none")
-    p.add_argument("--K", dest="intrinsics", required=True, help="3x3 intrinsics text file")
+    p = sub.add_parser("complete", help="complete one image or a folder: 16-bit depth PNG, colour map, coloured .ply")
+    p.add_argument("--rgb", required=True, help="RGB image (PNG/JPEG), or a folder of them")
+    p.add_argument("--sparse", required=True, help="sparse depth, 16-bit PNG, metres x 256, 0 = none; with a folder "
+                                                   "of images, a folder of <stem>.png")
+    p.add_argument("--K", dest="intrinsics", required=True,
+                   help="3x3 intrinsics text file (for every image), or a folder of <stem>.txt")
     p.add_argument("--checkpoint", required=True, help="checkpoint folder")
     p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--overwrite", action="store_true", help="replace output files that exist (default: refuse)")
     p.set_defaults(run=_run_complete)
 
 
@@ -227,7 +230,7 @@ def _run_complete(args) -> int:
     _check_output_folder(args.out, "--out")  # before the network runs
     from jaxdc.workflows.complete import complete_command
     return complete_command(rgb=args.rgb, sparse=args.sparse, intrinsics=args.intrinsics,
-                            checkpoint=args.checkpoint, out=args.out)
+                            checkpoint=args.checkpoint, out=args.out, overwrite=args.overwrite)
 
 
 def _bench_parser(sub) -> None:

@@ -139,12 +139,55 @@ def test_complete_writes_depth_png_colour_map_and_point_cloud(demo, tmp_path, ca
     wrong = tmp_path / "small.png"
     cv2.imwrite(str(wrong), np.zeros((8, 8), np.uint16))
     with pytest.raises(InputDataError, match="must match"):
-        complete_command(str(rgb), str(wrong), str(frame / "K.txt"), str(out / "run"), str(tmp_path))
+        complete_command(str(rgb), str(wrong), str(frame / "K.txt"), str(out / "run"), str(tmp_path / "b"))
     with pytest.raises(SystemExit) as exit_info:  # an 8-bit RGB image given as the sparse depth
         main(["complete", "--rgb", str(rgb), "--sparse", str(rgb), "--K", str(frame / "K.txt"),
-              "--checkpoint", str(out / "run"), "--out", str(tmp_path)])
+              "--checkpoint", str(out / "run"), "--out", str(tmp_path / "b")])
     assert exit_info.value.code == 1
     assert "16-bit" in capsys.readouterr().err
+    # What a first run wrote is not overwritten without asking; with --overwrite it is, with the same values.
+    before = (tmp_path / "depth.png").read_bytes()
+    (tmp_path / "depth.png").write_bytes(b"mine")
+    with pytest.raises(InputDataError, match="depth.png: exists already"):
+        complete_command(str(rgb), str(sparse), str(frame / "K.txt"), str(out / "run"), str(tmp_path))
+    assert (tmp_path / "depth.png").read_bytes() == b"mine"
+    assert complete_command(str(rgb), str(sparse), str(frame / "K.txt"), str(out / "run"), str(tmp_path),
+                            overwrite=True) == 0
+    assert (tmp_path / "depth.png").read_bytes() == before
+
+
+def test_complete_a_folder_writes_every_image_and_checks_inputs_first(demo, tmp_path, capsys):
+    out, _ = demo
+    frame = out / "synthetic" / "data" / "scene_001"
+    stems = ["000000", "000003"]
+    rgb_dir, sparse_dir = tmp_path / "rgb", tmp_path / "sparse"
+    rgb_dir.mkdir()
+    sparse_dir.mkdir()
+    for stem in stems:
+        shutil.copy(frame / "image" / f"{stem}.png", rgb_dir / f"{stem}.png")
+        shutil.copy(frame / "sparse_depth" / f"{stem}.png", sparse_dir / f"{stem}.png")
+    (rgb_dir / "notes.txt").write_text("not an image")  # ignored
+    main(["complete", "--rgb", str(rgb_dir), "--sparse", str(sparse_dir), "--K", str(frame / "K.txt"),
+          "--checkpoint", str(out / "run"), "--out", str(tmp_path / "out")])
+    assert "2 images completed" in capsys.readouterr().out
+    for stem in stems:  # each file the same as completing that image alone
+        alone = tmp_path / f"alone_{stem}"
+        complete_command(str(rgb_dir / f"{stem}.png"), str(sparse_dir / f"{stem}.png"), str(frame / "K.txt"),
+                         str(out / "run"), str(alone))
+        for folder, name in (("depth", f"{stem}.png"), ("depth_colour", f"{stem}.png"), ("cloud", f"{stem}.ply")):
+            single = {"depth": "depth.png", "depth_colour": "depth_colour.png", "cloud": "cloud.ply"}[folder]
+            assert (tmp_path / "out" / folder / name).read_bytes() == (alone / single).read_bytes(), (folder, stem)
+    # Control: the two images' depth maps differ, so a folder run that wrote one image twice would fail above.
+    assert (tmp_path / "out" / "depth" / "000000.png").read_bytes() != (tmp_path / "out" / "depth" /
+                                                                         "000003.png").read_bytes()
+    # A missing sparse map is named before the network runs, and nothing is written.
+    (sparse_dir / "000003.png").unlink()
+    with pytest.raises(InputDataError, match=r"000003.png: not found \(the input of image .*rgb/000003.png\)"):
+        complete_command(str(rgb_dir), str(sparse_dir), str(frame / "K.txt"), str(out / "run"), str(tmp_path / "x"))
+    assert not (tmp_path / "x").exists()
+    with pytest.raises(InputDataError, match="--sparse must be a folder"):
+        complete_command(str(rgb_dir), str(frame / "sparse_depth" / "000000.png"), str(frame / "K.txt"),
+                         str(out / "run"), str(tmp_path / "x"))
 
 
 def test_ablate_trains_every_variant_and_writes_tables_3_to_6(demo, tmp_path):
