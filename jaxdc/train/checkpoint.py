@@ -225,9 +225,21 @@ def _load_verified(manager: ocp.CheckpointManager, step: int) -> tuple[nnx.Modul
     device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
     target = jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=device),
                           {"params": params, "rest": rest})
-    restored = manager.restore(step, args=ocp.args.Composite(model=ocp.args.StandardRestore(target),
-                                                             integrity=ocp.args.JsonRestore()))
-    _verify({"model": restored["model"]}, restored["integrity"])
+    items = {"model": ocp.args.StandardRestore(target)}
+    # A step written before checkpoints carried a checksum has no "integrity" item: for evaluation and
+    # inference it is still read (its values checked finite) with a note; `--resume` refuses it.
+    has_checksum = os.path.isdir(os.path.join(os.fspath(manager.directory), str(step), "integrity"))
+    if has_checksum:
+        items["integrity"] = ocp.args.JsonRestore()
+    restored = manager.restore(step, args=ocp.args.Composite(**items))
+    if has_checksum:
+        _verify({"model": restored["model"]}, restored["integrity"])
+    else:
+        bad = non_finite_leaves(restored["model"])
+        if bad:
+            raise ValueError(f"model holds non-finite values ({', '.join(bad[:3])})")
+        print(f"{manager.directory}: checkpoint step {step} has no checksum (written by an older jaxdc); "
+              "its values are checked finite only", file=sys.stderr)
     model = nnx.merge(graphdef, restored["model"]["params"], restored["model"]["rest"])
     model.eval()
     return model, config

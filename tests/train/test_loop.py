@@ -160,3 +160,21 @@ def test_init_checkpoint_starts_a_fresh_run_from_a_trained_network(runs, tmp_pat
     summary = loop.train(replace_train(config, num_steps=1, checkpoint_every=1))
     first = read_lines(summary["workdir"])[0]
     assert first["step"] == 1 and first["loss"] != read_lines(runs["full_dir"])[0]["loss"]
+
+
+def test_a_checkpoint_without_checksum_loads_for_inference_with_a_note(runs, tmp_path, capsys):
+    """Checkpoints written before checksums existed: eval/complete/--init read them (values checked finite),
+    with a note; the checksummed copy loads silently to the same values."""
+    import shutil
+
+    copy = tmp_path / "old"
+    shutil.copytree(runs["full_dir"], copy)
+    steps = sorted(int(d) for d in os.listdir(copy / "checkpoints") if d.isdigit())
+    shutil.rmtree(copy / "checkpoints" / str(steps[-1]) / "integrity")
+    capsys.readouterr()
+    old, _ = load_model(str(copy / "checkpoints" / str(steps[-1])))
+    assert "has no checksum (written by an older jaxdc)" in capsys.readouterr().err
+    current, _ = load_model(runs["full_dir"])
+    assert "no checksum" not in capsys.readouterr().err
+    for a, b in zip(variables(old), variables(current)):
+        np.testing.assert_array_equal(a, b)
