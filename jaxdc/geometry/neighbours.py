@@ -82,7 +82,7 @@ def _window_sq_distances(points: jnp.ndarray, is_valid: jnp.ndarray, offsets: np
 
     A `lax.scan` over the offsets slices a zero-padded (4, N, H, W) stack of X, Y, Z and validity:
     compile time does not grow with the window, and the coordinate-plane layout keeps each step a
-    dense elementwise pass (measured faster on CPU than shifting (N, H, W, 3) arrays).
+    dense elementwise pass (the faster layout on CPU; measurements in benchmarks/README.md).
     """
     planes = jnp.concatenate([jnp.moveaxis(points, -1, 0), jnp.moveaxis(is_valid.astype(points.dtype), -1, 0)])
     padded = jnp.pad(planes, ((0, 0), (0, 0), (pad, pad), (pad, pad)))
@@ -91,7 +91,8 @@ def _window_sq_distances(points: jnp.ndarray, is_valid: jnp.ndarray, offsets: np
         zero = jnp.zeros((), jnp.int32)  # all start indices int32, also under jax_enable_x64
         shifted = lax.dynamic_slice(padded, (zero, zero, pad + offset[0], pad + offset[1]), planes.shape)
         diff = shifted[:3] - planes[:3]
-        # Written out rather than a reduce over the coordinate axis: ~7x faster on XLA's CPU backend.
+        # Written out rather than a reduce over the coordinate axis, which XLA's CPU backend runs far slower
+        # (benchmarks/README.md).
         d2 = diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2]
         return None, (d2, shifted[3] > 0)
 
