@@ -233,7 +233,7 @@ def main(root: str, out: str) -> None:
     checkpointer.close()
 
     # `jaxdc train` itself on the 2 devices, from the same network (its slow eager init patched out).
-    loop.build_model = initial_network
+    loop.initial_model = initial_network  # the network a fresh `jaxdc train` starts from
     loop.train(replace_train(config, num_steps=2))
     with open(os.path.join(config.train.workdir, "metrics.jsonl")) as f:
         loop_lines = [json.loads(line) for line in f]
