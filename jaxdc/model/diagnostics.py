@@ -24,11 +24,21 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from flax import nnx
+from jax.scipy.special import xlogy
 
 from jaxdc.model.network import DepthCompletionNet, check_inputs
 from jaxdc.model.scaffold import scaffold_depth
 
 DIAGNOSTIC_NAMES = ("change_m", "self_weight", "entropy")  # per-step quantities (module docstring)
+
+
+def attention_entropy(beta: jax.Array, mask: jax.Array) -> jax.Array:
+    """-sum_j beta_j log beta_j over the slots where `mask` is true, in nats: beta, mask (..., S) -> (...).
+
+    A weight of exactly 0 counts 0 (the limit of b log b), whether its slot is masked or a valid slot whose
+    softmax weight underflowed: a trained attention does push some weights below float32's range.
+    """
+    return -jnp.sum(jnp.where(mask, xlogy(beta, beta), 0.0), axis=-1)
 
 
 def propagation_diagnostics(model: DepthCompletionNet, rgb: jax.Array, sparse: jax.Array, K: jax.Array
@@ -51,8 +61,7 @@ def propagation_diagnostics(model: DepthCompletionNet, rgb: jax.Array, sparse: j
     for _ in range(propagation.steps):
         beta, mask = propagation.attention_weights(x, depth, K)
         x, new_depth = propagation.step(x, depth, sparse, K, per_edge=True)
-        # where() keeps log(0) out of the masked slots (their beta is exactly 0).
-        entropy = -jnp.sum(jnp.where(mask, beta * jnp.log(jnp.where(mask, beta, 1.0)), 0.0), axis=-1)
+        entropy = attention_entropy(beta, mask)
         per_step["change_m"].append(jnp.mean(jnp.abs(new_depth - depth), axis=(1, 2, 3)))
         per_step["self_weight"].append(jnp.mean(beta[..., 0], axis=(1, 2)))
         per_step["entropy"].append(jnp.mean(entropy, axis=(1, 2)))

@@ -100,3 +100,14 @@ def test_log_record_names_each_step():
     record = log_record(values)
     assert record["prop1_change_m"] == 2.0 and record["prop2_entropy"] == 3.0
     assert len(record) == len(DIAGNOSTIC_NAMES) * 2
+
+
+def test_entropy_counts_a_weight_that_underflowed_to_zero_as_zero():
+    from jaxdc.model.diagnostics import attention_entropy
+
+    beta = jnp.array([[0.5, 0.5, 0.0, 0.0]])  # the third slot is valid but its weight underflowed to 0
+    mask = jnp.array([[True, True, True, False]])
+    for fn in (attention_entropy, jax.jit(attention_entropy)):
+        np.testing.assert_allclose(fn(beta, mask), [np.log(2.0)], rtol=1e-6)
+    # Control: the plain formula is NaN there (0 * log 0), which is what the metrics once showed.
+    assert np.isnan(-jnp.sum(jnp.where(mask, beta * jnp.log(beta), 0.0), axis=-1))[0]
