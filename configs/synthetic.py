@@ -4,8 +4,11 @@ Run: `jaxdc demo` trains this config for 300 steps (`train.num_steps=300`) on 30
 frames at 96x128 and evaluates it on the last 5 rooms: about 5 min in all on an idle 2-core CPU (24 min
 on one shared with other jobs), and Ours RMSE 0.1346 m against 0.1536 m for linear interpolation
 (results/demo/REPORT.md; docs/evaluation.md, "Results on the synthetic data").
-As written (600 steps), `jaxdc synth --out data/synthetic ...`, `jaxdc poses --data data/synthetic`,
-`jaxdc train --config configs/synthetic.py`: run time and result not yet measured.
+As written (1200 steps), `jaxdc synth --out data/synthetic ...`, `jaxdc poses --data data/synthetic`,
+`jaxdc train --config configs/synthetic.py`: about 18 min of training on an idle 2-core CPU (estimated
+from the demo's 0.9 s per step). Its length was chosen on validation rooms, not the test rooms: on the
+demo's data, 1200 steps gave Ours 0.872x linear RMSE and an MAE below linear's and the scaffold's, 300
+steps 0.937x (results/validation_study/README.md); its test result is not yet measured.
 
 Deviations from the paper's settings (configs/nyu.py), all for a short CPU run, each measured on the
 demo's data (6 scenes x 20 frames at 96x128, 150 steps; docs/evaluation.md, "Results on the synthetic
@@ -40,7 +43,7 @@ def get_config() -> Config:
         model=ModelConfig(encoder_depth=10, base_width=16, guidance_channels=16, propagation_steps=3,
                           num_neighbours=8, window_radius=3, mlp_layers=2, mlp_hidden=16, scaffold=True),
         loss=LossConfig(intensity_scale=1.0, sparse_holdout=0.2),
-        train=TrainConfig(batch_size=4, learning_rate=1e-3, lr_halving_steps=750, num_steps=600, log_every=10,
+        train=TrainConfig(batch_size=4, learning_rate=1e-3, lr_halving_steps=750, num_steps=1200, log_every=10,
                           checkpoint_every=200, workdir="runs/synthetic"),
         eval=EvalConfig(protocol="synthetic", sparsity=(500,)),
     )
