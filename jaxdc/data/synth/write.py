@@ -123,6 +123,17 @@ def _write_frame(seq_dir: str, rel: str, ts: str, rgb: np.ndarray, depth: np.nda
     return entries
 
 
+def checked_test_scenes(scenes: int, frames: int, test_scenes: int | None, source: str) -> int:
+    """The number of held-out scenes (`default_test_scenes` when None), after checking the dataset's size;
+    InputDataError naming `source` for scenes or frames < 1 or test_scenes outside [0, scenes]."""
+    if scenes < 1 or frames < 1:
+        raise InputDataError(source, f"need scenes >= 1 and frames >= 1, got {scenes} and {frames}")
+    test_scenes = default_test_scenes(scenes) if test_scenes is None else test_scenes
+    if not 0 <= test_scenes <= scenes:
+        raise InputDataError(source, f"test_scenes must be in [0, {scenes}], got {test_scenes}")
+    return test_scenes
+
+
 def render_dataset(out: str | os.PathLike, scenes: int, frames: int, height: int, width: int, seed: int,
                    test_scenes: int | None = None) -> str:
     """Render `scenes` sequences of `frames` frames and write them in the VOID layout (module docstring).
@@ -133,11 +144,7 @@ def render_dataset(out: str | os.PathLike, scenes: int, frames: int, height: int
     exactly at sampled pixels. The last `test_scenes` scenes (default `default_test_scenes`) form the
     test split. Existing files under `out` are overwritten, others left alone. Returns `out` as a str.
     """
-    if scenes < 1 or frames < 1:
-        raise InputDataError("render_dataset", f"need scenes >= 1 and frames >= 1, got {scenes} and {frames}")
-    test_scenes = default_test_scenes(scenes) if test_scenes is None else test_scenes
-    if not 0 <= test_scenes <= scenes:
-        raise InputDataError("render_dataset", f"test_scenes must be in [0, {scenes}], got {test_scenes}")
+    test_scenes = checked_test_scenes(scenes, frames, test_scenes, "render_dataset")
     root = os.fspath(out)
     lists = {(split, key): [] for split in ("train", "test") for key in _LIST_KEYS}
     for scene in range(scenes):

@@ -25,7 +25,7 @@ import numpy as np
 
 from jaxdc.data.nyu import RAW_SHAPE, raw_intrinsics
 from jaxdc.data.synth.render import render_sequence
-from jaxdc.data.synth.write import default_test_scenes, scene_seed
+from jaxdc.data.synth.write import checked_test_scenes, scene_seed
 from jaxdc.errors import InputDataError
 
 
@@ -37,11 +37,7 @@ def write_nyu_dataset(out: str | os.PathLike, scenes: int, frames: int, seed: in
     `test_scenes` (default `default_test_scenes(scenes)`) go to val/. Refuses (InputDataError) to overwrite an
     existing .h5 file. Returns the root as a str.
     """
-    if scenes < 1 or frames < 1:
-        raise InputDataError("write_nyu_dataset", f"need scenes >= 1 and frames >= 1, got {scenes} and {frames}")
-    test_scenes = default_test_scenes(scenes) if test_scenes is None else test_scenes
-    if not 0 <= test_scenes <= scenes:
-        raise InputDataError("write_nyu_dataset", f"test_scenes must be in [0, {scenes}], got {test_scenes}")
+    test_scenes = checked_test_scenes(scenes, frames, test_scenes, "write_nyu_dataset")
     root = os.fspath(out)
     K = raw_intrinsics()
     for scene in range(scenes):
