@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import math
 import os
 import re
 from typing import Any, Callable, Iterable
@@ -279,13 +280,25 @@ def diagnostics_markdown(record: dict[str, Any]) -> str:
                      for entry in record.get("diagnostics", []))
 
 
+def json_safe(value: Any) -> Any:
+    """`value` with every non-finite float replaced by None, so that it is strict JSON (bare NaN is not)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {key: json_safe(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(item) for item in value]
+    return value
+
+
 def write_results(record: dict[str, Any], out: str | os.PathLike, heading: str = "Evaluation") -> tuple[str, str]:
-    """Writes `<out>/results.json` and `<out>/tables.md` (tables, then the diagnostics); returns both paths."""
+    """Writes `<out>/results.json` (non-finite values as null) and `<out>/tables.md` (tables, then the
+    diagnostics); returns both paths."""
     os.makedirs(out, exist_ok=True)
     json_path = os.path.join(out, "results.json")
     md_path = os.path.join(out, "tables.md")
     with open(json_path, "w") as f:
-        json.dump(record, f, indent=2, sort_keys=True)
+        json.dump(json_safe(record), f, indent=2, sort_keys=True, allow_nan=False)
     with open(md_path, "w") as f:
         f.write("\n".join(part for part in (tables_markdown(build_tables(record), heading=heading),
                                             diagnostics_markdown(record)) if part))

@@ -1,7 +1,9 @@
 import dataclasses
+import json
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from flax import nnx
 
 from jaxdc.config import Config
@@ -115,3 +117,13 @@ def test_ceiling_networks_are_labelled_as_a_diagnostic():
     assert network_label("Ours", config) == "Ours"
     assert network_label("Ours", ceiling) == "Ours" + CEILING_SUFFIX and "diagnostic" in CEILING_SUFFIX
     assert Network("x", ceiling, MeanDepthNet(0.0)).is_ceiling and not Network("x", config, MeanDepthNet(0.0)).is_ceiling
+
+
+def test_results_json_is_strict_json_with_null_for_non_finite_values():
+    from jaxdc.eval.evaluate import json_safe
+
+    record = {"a": [1.0, float("nan"), (2, float("inf"))], "b": {"c": -float("inf"), "d": "x"}, "e": 3}
+    assert json_safe(record) == {"a": [1.0, None, [2, None]], "b": {"c": None, "d": "x"}, "e": 3}
+    json.dumps(json_safe(record), allow_nan=False)  # strict JSON
+    with pytest.raises(ValueError):  # control: the raw record is not
+        json.dumps(record, allow_nan=False)
