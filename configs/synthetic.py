@@ -8,7 +8,8 @@ As written (1200 steps), `jaxdc synth --out data/synthetic ...`, `jaxdc poses --
 `jaxdc train --config configs/synthetic.py`: about 18 min of training on an idle 2-core CPU (estimated
 from the demo's 0.9 s per step). Its length was chosen on validation rooms, not the test rooms: on the
 demo's data, 1200 steps gave Ours 0.872x linear RMSE and an MAE below linear's and the scaffold's, 300
-steps 0.937x (results/validation_study/README.md); its test result is not yet measured.
+steps 0.937x, 2400 steps no better (0.874x) (results/validation_study/README.md); its test result is not
+yet measured.
 
 Deviations from the paper's settings (configs/nyu.py), all for a short CPU run, each measured on the
 demo's data (6 scenes x 20 frames at 96x128, 150 steps; docs/evaluation.md, "Results on the synthetic

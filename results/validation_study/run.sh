@@ -20,6 +20,7 @@ run() {  # name, overrides...
 }
 run base300 --set train.num_steps=300
 run base1200 --set train.num_steps=1200
+run base2400 --set train.num_steps=2400
 run ceiling300 --set train.num_steps=300 --set loss.supervision=gt_ceiling
 run wide300 --set train.num_steps=300 --set model.guidance_channels=32 --set model.mlp_hidden=32 --set model.base_width=32
 python "$here/summarise.py" .
