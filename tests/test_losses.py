@@ -74,6 +74,28 @@ def test_smoothness_zero_on_plane_and_ramp_and_by_hand():
     np.testing.assert_allclose(smoothness_loss(0.5 * u[None, ..., None] ** 2), 1.0, rtol=1e-6)  # d'' = 1
 
 
+def test_edge_aware_smoothness_by_hand_and_only_at_image_edges():
+    """A vertical depth step of 1 m between columns 3 and 4 costs 2 per row at the two pixels beside it
+    (|2 d_c - d_l - d_r| = 1 each, rows 1..6 interior). With an image edge at the same place (a colour
+    jump of 0.6 on every channel) each of those terms is weighted by exp(-alpha * 0.6 / 2); an image edge
+    elsewhere leaves the step's cost as it is (the control), and alpha = 0 is the paper's plain term."""
+    depth = np.ones((1, 8, 8, 1), np.float32)
+    depth[:, :, 4:] = 2.0
+    aligned, elsewhere = np.zeros((1, 8, 8, 3), np.float32), np.zeros((1, 8, 8, 3), np.float32)
+    aligned[:, :, 4:], elsewhere[:, 4:, :] = 0.6, 0.6  # the image edge at the depth step / across it
+    plain = 2.0 * 6 / 36  # 6 interior rows x 2 terms of 1, mean over the 6 x 6 interior pixels
+    alpha = 5.0
+    smooth_jit = jax.jit(smoothness_loss, static_argnames="edge_aware")
+    for fn in (smoothness_loss, smooth_jit):
+        np.testing.assert_allclose(fn(depth, aligned, edge_aware=0.0), plain, rtol=1e-6)
+        np.testing.assert_allclose(fn(depth, aligned, edge_aware=alpha), plain * np.exp(-alpha * 0.3), rtol=1e-6)
+        np.testing.assert_allclose(fn(depth, elsewhere, edge_aware=alpha), plain, rtol=1e-6)
+    total = total_loss({"d0": jnp.asarray(depth), "depths": jnp.asarray(depth)[None]},
+                       {"rgb": aligned, "sparse": np.zeros_like(depth), "pose_valid": np.ones((1, 1), np.float32)},
+                       dataclasses.replace(SMALL, geometry_consistency=False, smoothness_edge_aware=alpha))[1]
+    np.testing.assert_allclose(total["smoothness"], plain * np.exp(-alpha * 0.3), rtol=1e-6)
+
+
 def test_photometric_by_hand_with_identity_pose():
     """Identity pose: the warp samples rgb_j at (nearly) integer pixels, so each scale is a masked mean of
     |rgb_j - rgb_i| over the pixels whose footprint has no sparse depth and whose warp is valid."""

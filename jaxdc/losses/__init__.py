@@ -97,15 +97,26 @@ def photometric_loss(depth: jax.Array, rgb: jax.Array, rgb_adj: jax.Array, spars
     return _photometric_terms(depth, rgb, rgb_adj, sparse, K, pose, pose_valid, config)[0]
 
 
-def smoothness_loss(depth: jax.Array) -> jax.Array:
+def smoothness_loss(depth: jax.Array, rgb: jax.Array | None = None, edge_aware: float = 0.0) -> jax.Array:
     """Eq. 11: mean over interior pixels of |2 d_c - d_l - d_r| + |2 d_c - d_u - d_d| (metres).
 
     depth: (N,H,W,1), H and W >= 3. Zero for any depth that is affine in (u, v) (a fronto-parallel
-    plane, a ramp).
+    plane, a ramp). With edge_aware = alpha > 0 (a deviation from the paper, off by default) each second
+    difference is weighted by exp(-alpha * g), g the channel mean of |I_r - I_l| / 2 (or |I_d - I_u| / 2)
+    of rgb (N,H,W,3) in [0, 1] over the same three pixels: an image edge frees the depth to jump there.
+    Why: the plain term is cheaper for a blurred depth step than for a sharp one (a step of height h
+    costs 2h per image row, a ramp over w pixels 2h / w), so it pulls every occlusion edge towards a ramp.
     """
     centre = depth[:, 1:-1, 1:-1]
     horizontal = jnp.abs(2.0 * centre - depth[:, 1:-1, :-2] - depth[:, 1:-1, 2:])
     vertical = jnp.abs(2.0 * centre - depth[:, :-2, 1:-1] - depth[:, 2:, 1:-1])
+    if edge_aware > 0:
+        if rgb is None:
+            raise ValueError("smoothness_loss: edge_aware > 0 needs the image (rgb)")
+        grad_h = 0.5 * jnp.mean(jnp.abs(rgb[:, 1:-1, 2:] - rgb[:, 1:-1, :-2]), axis=-1, keepdims=True)
+        grad_v = 0.5 * jnp.mean(jnp.abs(rgb[:, 2:, 1:-1] - rgb[:, :-2, 1:-1]), axis=-1, keepdims=True)
+        horizontal = horizontal * jnp.exp(-edge_aware * grad_h)
+        vertical = vertical * jnp.exp(-edge_aware * grad_v)
     return jnp.mean(horizontal + vertical)
 
 
@@ -150,7 +161,7 @@ def total_loss(outputs: dict, batch: dict, config: LossConfig) -> tuple[jax.Arra
 
     def terms(depth):
         mse = sparse_mse(depth, batch["sparse"])
-        smooth = smoothness_loss(depth)
+        smooth = smoothness_loss(depth, batch["rgb"], config.smoothness_edge_aware)
         gt_mse = sparse_mse(depth, batch["gt"]) if ceiling else jnp.zeros((), depth.dtype)
         if config.geometry_consistency and not ceiling:
             photo, coverage = _photometric_terms(depth, batch["rgb"], batch["rgb_adj"], batch["sparse"],

@@ -13,6 +13,8 @@ class LossConfig:
     sparse_weight: float = 1.0  # weight of the masked MSE on sparse pixels (Eq. 9)
     gamma_photometric: float = 0.1  # gamma_1 of Eq. 12
     gamma_smoothness: float = 0.1  # gamma_2 of Eq. 12
+    # alpha > 0: Eq. 11's second differences weighted by exp(-alpha |image gradient|) (not the paper's; 0 = paper)
+    smoothness_edge_aware: float = 0.0
     geometry_consistency: bool = True  # ablation: False -> gamma_1 = 0 (no photometric term)
     photometric_scales: int = 4  # scales 1, 2, 4, ... built by 2x2 average pooling, weighted 1/scale
     intensity_scale: float = 255.0  # images are in [0, 1]; the photometric L1 is on rgb * this (255 = paper)
@@ -27,7 +29,8 @@ class LossConfig:
         """Values no run can use (`jaxdc.field_checks`); [] when the section is usable (`supervision` is
         checked by `jaxdc.config.check_supervision`, which also knows the paper-recipe rule)."""
         checks = FieldChecks("loss", self)
-        checks.non_negative("sparse_weight", "gamma_photometric", "gamma_smoothness", "d0_weight")
+        checks.non_negative("sparse_weight", "gamma_photometric", "gamma_smoothness", "d0_weight",
+                           "smoothness_edge_aware")
         checks.positive("intensity_scale")
         checks.at_least(1, "photometric_scales")
         checks.fraction("sparse_holdout")

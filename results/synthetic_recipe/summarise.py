@@ -1,0 +1,101 @@
+"""Collects the synthetic recipe's `jaxdc eval` results into summary.md and summary.json (run.sh calls it).
+
+Usage: python summarise.py WORK_DIR   (WORK_DIR/evals/{test,val}/<run>/results.json for every run of run.sh)
+Writes the learning targets read on the test rooms (the full run), and per split the component table: each run's
+Ours and D0 rows overall, in the edge band and in the rest, the propagation's gain over D0, and the attention
+diagnostics of its first and last step.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+
+LINEAR, SCAFFOLD = "Linear interpolation", "Scaffold (the network's input interpolation)"
+RUNS = ("full", "no_attention", "no_3d_perception")  # run.sh's order
+
+
+def run_summary(record: dict) -> dict:
+    """The numbers of one run's results.json that the tables show (metres; gains as fractions)."""
+    rows = {e["method"]: e["metrics"] for e in record["results"]}
+    ours = next(name for name in rows if name.startswith("Ours") and "D0" not in name)
+    d0 = next(name for name in rows if "D0" in name)
+    o, d, linear, scaffold = rows[ours], rows[d0], rows[LINEAR], rows[SCAFFOLD]
+    diag = next(x for x in record["diagnostics"] if x["method"] == ours)
+    return {
+        "ours": o, "d0": d, "linear": linear, "scaffold": scaffold,
+        "rmse_vs_linear": o["rmse"] / linear["rmse"],
+        "gain_rmse": 1 - o["rmse"] / d["rmse"], "gain_edge_rmse": 1 - o["edge_rmse"] / d["edge_rmse"],
+        "entropy": diag["entropy"], "self_weight": diag["self_weight"], "change_m": diag["change_m"],
+        "num_images": record["results"][0]["num_images"],
+    }
+
+
+def _f(value, digits=4) -> str:
+    return "–" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
+
+
+def targets_table(full: dict) -> list[str]:
+    """The learning targets, each with the full run's measurement on the test rooms and whether it is met."""
+    o = full["ours"]
+    checks = [
+        ("Ours RMSE ≤ 0.85 × linear RMSE", f"{full['rmse_vs_linear']:.3f} × ({_f(o['rmse'])} vs "
+         f"{_f(full['linear']['rmse'])})", full["rmse_vs_linear"] <= 0.85),
+        ("Ours MAE ≤ linear MAE", f"{_f(o['mae'])} vs {_f(full['linear']['mae'])}", o["mae"] <= full["linear"]["mae"]),
+        ("Ours MAE ≤ scaffold MAE", f"{_f(o['mae'])} vs {_f(full['scaffold']['mae'])}",
+         o["mae"] <= full["scaffold"]["mae"]),
+        ("propagation ≥ 3 % better than D0 (RMSE)", f"{full['gain_rmse']:.1%}", full["gain_rmse"] >= 0.03),
+        ("propagation ≥ 5 % better than D0 in the edge band (RMSE)", f"{full['gain_edge_rmse']:.1%}",
+         full["gain_edge_rmse"] >= 0.05),
+    ]
+    lines = ["| target | measured (test rooms) | met |", "| --- | --- | --- |"]
+    lines += [f"| {name} | {value} | {'yes' if met else '**no**'} |" for name, value, met in checks]
+    return lines
+
+
+def component_table(runs: dict) -> list[str]:
+    """Ours and D0 of every run, overall / edge band / rest, with the propagation's gain and the attention."""
+    lines = ["| run | RMSE | MAE | edge RMSE | edge MAE | rest RMSE | rest MAE | D0 RMSE | D0 edge RMSE | "
+             "prop. gain RMSE | prop. gain edge RMSE | entropy step 1 / last | self weight step 1 / last |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for name, s in runs.items():
+        o, d = s["ours"], s["d0"]
+        lines.append(f"| {name} | {_f(o['rmse'])} | {_f(o['mae'])} | {_f(o['edge_rmse'])} | {_f(o['edge_mae'])} | "
+                     f"{_f(o['rest_rmse'])} | {_f(o['rest_mae'])} | {_f(d['rmse'])} | {_f(d['edge_rmse'])} | "
+                     f"{s['gain_rmse']:.1%} | {s['gain_edge_rmse']:.1%} | "
+                     f"{_f(s['entropy'][0], 3)} / {_f(s['entropy'][-1], 3)} | "
+                     f"{_f(s['self_weight'][0], 3)} / {_f(s['self_weight'][-1], 3)} |")
+    first = next(iter(runs.values()))
+    for label, key in (("linear interpolation", "linear"), ("scaffold", "scaffold")):
+        m = first[key]
+        lines.append(f"| *{label}* | {_f(m['rmse'])} | {_f(m['mae'])} | {_f(m['edge_rmse'])} | {_f(m['edge_mae'])} | "
+                     f"{_f(m['rest_rmse'])} | {_f(m['rest_mae'])} | | | | | | |")
+    return lines
+
+
+def main(work: str) -> None:
+    summary = {}
+    for split in ("test", "val"):
+        for name in RUNS:
+            path = os.path.join(work, "evals", split, name, "results.json")
+            if os.path.isfile(path):
+                with open(path) as f:
+                    summary.setdefault(split, {})[name] = run_summary(json.load(f))
+    lines = []
+    if "full" in summary.get("test", {}):
+        lines += ["## Targets (full run, test rooms)", ""] + targets_table(summary["test"]["full"]) + [""]
+    for split, title in (("test", "test rooms (reported)"), ("val", "validation rooms (where choices are made)")):
+        if split in summary:
+            images = next(iter(summary[split].values()))["num_images"]
+            lines += [f"## Components, {title}: {images} images", ""] + component_table(summary[split]) + [""]
+    with open(os.path.join(work, "summary.md"), "w") as f:
+        f.write("\n".join(lines))
+    with open(os.path.join(work, "summary.json"), "w") as f:
+        json.dump(summary, f, indent=2, sort_keys=True)
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1] if len(sys.argv) > 1 else ".")
