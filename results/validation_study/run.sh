@@ -4,7 +4,7 @@
 # evaluates each on VALIDATION rooms rendered with another seed (seed 1's held-out scenes: rooms that no
 # variant trains on, and that are not the demo's test rooms). Writes WORK/summary.{md,json}.
 #   bash results/validation_study/run.sh [WORK]     (default WORK = runs/validation_study)
-# Run time on 2 idle cores: about 5 min per 300 steps of the base network (the wide one about 2x).
+# Run time on 2 idle cores: about 4-5 min per 300 steps of the base network (the wide one about 2x).
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 work="${1:-runs/validation_study}"
@@ -23,4 +23,9 @@ run base1200 --set train.num_steps=1200
 run base2400 --set train.num_steps=2400
 run ceiling300 --set train.num_steps=300 --set loss.supervision=gt_ceiling
 run wide300 --set train.num_steps=300 --set model.guidance_channels=32 --set model.mlp_hidden=32 --set model.base_width=32
+# Loss balance at 300 steps: weaker smoothness, the edge-aware smoothness option, a larger hold-out, no loss on D0.
+run smooth001_300 --set train.num_steps=300 --set loss.gamma_smoothness=0.01
+run edge10_300 --set train.num_steps=300 --set loss.smoothness_edge_aware=10
+run holdout50_300 --set train.num_steps=300 --set loss.sparse_holdout=0.5
+run d0w0_300 --set train.num_steps=300 --set loss.d0_weight=0
 python "$here/summarise.py" .
