@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
 
 import cv2
@@ -97,6 +98,28 @@ def test_render_dataset_is_byte_identical(tmp_path):
     synth.render_dataset(tmp_path / "c", **{**args, "seed": 6})
     c = _all_files(tmp_path / "c")
     assert c["data/scene_000/image/000000.png"] != a["data/scene_000/image/000000.png"]
+
+
+# sha256 of every file (relative path, then bytes, in sorted order) of render_dataset(scenes=2, frames=2,
+# height=24, width=32, seed=5), made with the renderer before the `furnished` style existed: the default
+# style's output must not change (the demo, the validation study and the shipped model are measured on it).
+ROOMS_DIGEST = "2eeb3a7eff1bf391a5afc78ee5568c29388f3df64f52c4cc87f8cf1ac4678d05"
+
+
+def _digest(files):
+    h = hashlib.sha256()
+    for name in sorted(files):
+        h.update(name.encode())
+        h.update(files[name])
+    return h.hexdigest()
+
+
+def test_rooms_style_output_is_pinned(tmp_path):
+    args = dict(scenes=2, frames=2, height=24, width=32, seed=5)
+    synth.render_dataset(tmp_path / "default", **args)
+    assert _digest(_all_files(tmp_path / "default")) == ROOMS_DIGEST
+    synth.render_dataset(tmp_path / "other", **{**args, "seed": 6})  # negative control: the digest sees a change
+    assert _digest(_all_files(tmp_path / "other")) != ROOMS_DIGEST
 
 
 def _read_list(root, name):
