@@ -80,6 +80,9 @@ def _synth_parser(sub) -> None:
     p.add_argument("--format", choices=("void", "nyu"), default="void",
                    help="void: PNGs and list files (default); nyu: <out>/{train,val}/<scene>/<NNNNN>.h5 at 480x640, "
                         "read by the NYU reader (val/ = its test split)")
+    p.add_argument("--style", choices=("rooms", "furnished"), default="rooms",
+                   help="rooms: a room with boxes (default); furnished: furniture made of parts, supersampled "
+                        "colour, a Kinect-like sensor for the sparse points, hand-held camera (void format only)")
     p.add_argument("--scenes", type=_positive_int, default=2, help="number of scenes / sequences")
     p.add_argument("--frames", type=_positive_int, default=30, help="frames per scene")
     p.add_argument("--height", type=_positive_int, default=None, help="image height in pixels (void: default 240)")
@@ -97,6 +100,8 @@ def _run_synth(args) -> int:
         from jaxdc.config import ConfigError
         from jaxdc.data.nyu import RAW_SHAPE
         from jaxdc.data.synth import write_nyu_dataset
+        if args.style != "rooms":
+            raise ConfigError(f"--format nyu writes the rooms style only; got --style {args.style}")
         if (args.height, args.width) not in ((None, None), RAW_SHAPE):
             raise ConfigError(f"--format nyu writes {RAW_SHAPE[0]}x{RAW_SHAPE[1]} frames (the release's size); "
                               f"got --height {args.height} --width {args.width}")
@@ -106,7 +111,7 @@ def _run_synth(args) -> int:
         return 0
     from jaxdc.data.synth import render_dataset
     root = render_dataset(args.out, scenes=args.scenes, frames=args.frames, height=args.height or 240,
-                          width=args.width or 320, seed=args.seed, test_scenes=args.test_scenes)
+                          width=args.width or 320, seed=args.seed, test_scenes=args.test_scenes, style=args.style)
     print(f"synthetic dataset written to {root}")
     return 0
 

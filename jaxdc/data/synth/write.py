@@ -4,7 +4,7 @@ Dataset layout written by `render_dataset` (the VOID layout, names from `jaxdc.d
 root for all densities):
 
     <root>/data/<seq>/image/<ts>.png                      8-bit RGB
-    <root>/data/<seq>/ground_truth/<ts>.png               16-bit, metres * 256, 0 = invalid (all valid here)
+    <root>/data/<seq>/ground_truth/<ts>.png               16-bit, metres * 256, the true depth (all valid)
     <root>/data/<seq>/sparse_depth/<ts>.png               16-bit, default variant = uniform_500
     <root>/data/<seq>/validity_map/<ts>.png               16-bit, 256 where sparse depth is valid, else 0
     <root>/data/<seq>/sparse_depth_<variant>/<ts>.png     the other variants (see SPARSE_VARIANTS)
@@ -19,6 +19,8 @@ line relative to `<root>`; the lists of one split are parallel (line k of each n
 intrinsics lines point at the sequence's K.txt. The plain `sparse_depth`/`validity_map` lists are the
 default variant; `<split>_sparse_depth_uniform_500.txt` names the same files. A reader picks a variant
 by name with `variant_list_name(split, kind, variant)`. Test scenes are the last `test_scenes` scenes.
+Sparse points sample the true depth (style "rooms") or, where the style has a sensor model ("furnished"),
+the sensor's depth: noisy values, and none in the sensor's holes.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ import numpy as np
 from jaxdc.data import sparse as sparse_sampling
 from jaxdc.data import void_layout as layout
 from jaxdc.data.io import DEPTH_SCALE
-from jaxdc.data.synth.render import render_sequence
+from jaxdc.data.synth.render import STYLES, render_sequence
 from jaxdc.errors import InputDataError
 
 # variant name -> (sampler, number of points); "uniform" = sparse.sample_uniform, "features" = sparse.sample_features.
@@ -88,16 +90,24 @@ _LIST_KEYS = ([(kind, None) for kind in layout.LIST_KINDS]
               + [(kind, variant) for kind in layout.VARIANT_KINDS for variant in SPARSE_VARIANTS])
 
 
-def _write_frame(seq_dir: str, rel: str, ts: str, rgb: np.ndarray, depth: np.ndarray, pose: np.ndarray,
-                 seeds: tuple[int, int, int]) -> dict[tuple[str, str | None], str]:
+def _quantised(depth: np.ndarray) -> np.ndarray:
+    """Depth (H,W) metres -> the uint16 PNG values (metres * DEPTH_SCALE, 0 = no value)."""
+    return np.clip(np.round(depth * DEPTH_SCALE), 0, 65535).astype(np.uint16)
+
+
+def _write_frame(seq_dir: str, rel: str, ts: str, rgb: np.ndarray, depth: np.ndarray, measured: np.ndarray | None,
+                 pose: np.ndarray, seeds: tuple[int, int, int]) -> dict[tuple[str, str | None], str]:
     """Write one frame's image, ground truth, pose and sparse variants; return (kind, variant) -> path.
 
-    rgb (H,W,3) float32 [0,1], depth (H,W) float32 metres, pose (4,4) camera-to-world;
-    seeds = (dataset seed, scene, frame) seed the sparse draws; paths are relative to the dataset root.
+    rgb (H,W,3) float32 [0,1], depth (H,W) float32 metres (the true depth: the ground truth), measured (H,W)
+    float32 metres (the sensor's depth, 0 = hole; the sparse points are drawn from it) or None (drawn from
+    the true depth), pose (4,4) camera-to-world; seeds = (dataset seed, scene, frame) seed the sparse draws;
+    paths are relative to the dataset root.
     """
     rgb8 = np.clip(np.round(rgb * 255.0), 0, 255).astype(np.uint8)
-    gt16 = np.clip(np.round(depth * DEPTH_SCALE), 0, 65535).astype(np.uint16)
-    gt = gt16.astype(np.float32) / DEPTH_SCALE
+    gt16 = _quantised(depth)
+    source16 = gt16 if measured is None else _quantised(measured)
+    source_depth = source16.astype(np.float32) / DEPTH_SCALE
     _write_png(os.path.join(seq_dir, layout.IMAGE, f"{ts}.png"), rgb8[..., ::-1])  # cv2 writes BGR
     _write_png(os.path.join(seq_dir, layout.GROUND_TRUTH, f"{ts}.png"), gt16)
     _write_matrix(os.path.join(seq_dir, layout.ABSOLUTE_POSE, f"{ts}.txt"), pose)
@@ -108,9 +118,9 @@ def _write_frame(seq_dir: str, rel: str, ts: str, rgb: np.ndarray, depth: np.nda
         rng = np.random.default_rng(np.random.SeedSequence(seeds + (variant_id,)))
         source = f"{rel}/{ts}"
         if sampler == "uniform":
-            sparse = sparse_sampling.sample_uniform(gt, count, rng, source=source)
+            sparse = sparse_sampling.sample_uniform(source_depth, count, rng, source=source)
         else:
-            sparse = sparse_sampling.sample_features(rgb8, gt, count, rng, source=source)
+            sparse = sparse_sampling.sample_features(rgb8, source_depth, count, rng, source=source)
         sparse16 = np.round(sparse * DEPTH_SCALE).astype(np.uint16)
         validity16 = np.where(sparse16 > 0, layout.VALIDITY_VALUE, 0).astype(np.uint16)
         sparse_dir, validity_dir = _variant_folders(variant)
@@ -135,16 +145,20 @@ def checked_test_scenes(scenes: int, frames: int, test_scenes: int | None, sourc
 
 
 def render_dataset(out: str | os.PathLike, scenes: int, frames: int, height: int, width: int, seed: int,
-                   test_scenes: int | None = None) -> str:
-    """Render `scenes` sequences of `frames` frames and write them in the VOID layout (module docstring).
+                   test_scenes: int | None = None, style: str = "rooms") -> str:
+    """Render `scenes` sequences of `frames` frames of `style` and write them in the VOID layout (module
+    docstring).
 
     Scene k is rendered with `scene_seed(seed, k)`; every sparse map draws from a Generator seeded by
-    (seed, scene, frame, variant), so the output is byte-identical for the same arguments. Sparse
-    samples are taken from the 16-bit-quantised ground truth, so sparse and ground-truth PNGs agree
-    exactly at sampled pixels. The last `test_scenes` scenes (default `default_test_scenes`) form the
+    (seed, scene, frame, variant), so the output is byte-identical for the same arguments. The ground
+    truth is the true depth. Sparse samples are taken from the 16-bit-quantised true depth (style
+    "rooms": sparse and ground-truth PNGs agree exactly at sampled pixels), or from the 16-bit-quantised
+    sensor depth where the style has a sensor model ("furnished": noisy values, no sample in a hole). The last `test_scenes` scenes (default `default_test_scenes`) form the
     test split. Existing files under `out` are overwritten, others left alone. Returns `out` as a str.
     """
     test_scenes = checked_test_scenes(scenes, frames, test_scenes, "render_dataset")
+    if style not in STYLES:
+        raise InputDataError("render_dataset", f"unknown style {style!r}; known: {', '.join(STYLES)}")
     root = os.fspath(out)
     lists = {(split, key): [] for split in ("train", "test") for key in _LIST_KEYS}
     for scene in range(scenes):
@@ -154,10 +168,11 @@ def render_dataset(out: str | os.PathLike, scenes: int, frames: int, height: int
         for folder in [layout.IMAGE, layout.GROUND_TRUTH, layout.ABSOLUTE_POSE] + [
                 name for variant in SPARSE_VARIANTS for name in _variant_folders(variant)]:
             os.makedirs(os.path.join(seq_dir, folder), exist_ok=True)
-        sequence = render_sequence(scene_seed(seed, scene), frames, height, width)
+        sequence = render_sequence(scene_seed(seed, scene), frames, height, width, style=style)
         _write_matrix(os.path.join(seq_dir, layout.INTRINSICS_FILE), sequence.K)
         for k in range(frames):
-            entries = _write_frame(seq_dir, rel, f"{k:06d}", sequence.rgb[k], sequence.depth[k],
+            measured = None if sequence.sensor_depth is None else sequence.sensor_depth[k]
+            entries = _write_frame(seq_dir, rel, f"{k:06d}", sequence.rgb[k], sequence.depth[k], measured,
                                    sequence.cam_to_world[k], (seed, scene, k))
             for key, path in entries.items():
                 lists[(split, key)].append(path)
