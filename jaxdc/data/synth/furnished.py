@@ -15,9 +15,10 @@ Camera (`handheld_trajectory`): smooth translation (a slow drift plus low-freque
 and small random rotation jitter every frame, like a hand-held sensor.
 
 Rendering (`render_furnished_frame`): per pixel, four rays on a 2x2 grid (offsets +-1/4 px) give the
-colour as their mean (anti-aliased edges), and the centre ray gives the depth, so the ground truth is the
-exact depth of one surface at the pixel centre, never a blend of two surfaces across an occlusion edge
-(which would invent points in mid-air). Coordinates and units as in `scene.py`.
+colour as their mean, so occlusion edges, decal edges and box edges are anti-aliased; texture detail
+below ~1.5 px of the pixel's footprint is faded out analytically as in the rooms style. The centre ray
+gives the depth, so the ground truth is the exact depth of one surface at the pixel centre, never a blend
+of two surfaces across an occlusion edge (which would invent points in mid-air). Coordinates and units as in `scene.py`.
 """
 
 from __future__ import annotations
@@ -187,13 +188,14 @@ def _room_albedo(scene: FurnishedScene, plane: int, points: np.ndarray, footprin
 
 
 def _shade(scene: FurnishedScene, origin: np.ndarray, dirs: np.ndarray, t: np.ndarray, surface: np.ndarray,
-           focal: float, samples_per_axis: int) -> tuple[np.ndarray, np.ndarray]:
+           focal: float) -> tuple[np.ndarray, np.ndarray]:
     """Colour (P,3) in [0,1] and |cos| of the incidence angle (P,) of every ray's hit."""
     parts = [part for item in scene.items for part in item.parts]
     points = origin + t[:, None] * dirs
     unit = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
-    # metres per sample along the surface: ray length / focal length / samples per pixel, stretched by the angle
-    footprint_base = t * np.linalg.norm(dirs, axis=1) / focal / samples_per_axis
+    # metres per pixel along the surface: ray length / focal length, stretched by the angle. The pixel's
+    # footprint, not a sub-ray's: texture detail a warp cannot resample (below ~1.5 px) is faded out
+    footprint_base = t * np.linalg.norm(dirs, axis=1) / focal
     albedo, normals = np.zeros_like(points), np.zeros_like(points)
     for s in np.unique(surface):
         index = np.flatnonzero(surface == s)
@@ -231,8 +233,7 @@ def render_furnished_frame(scene: FurnishedScene, pose: np.ndarray, K: np.ndarra
     dirs = rays @ pose[:3, :3].T  # camera z = 1 on every ray, so the parameter t is the camera depth
     origin = pose[:3, 3]
     t, surface = _cast(scene, origin, dirs)
-    colour, cos_incidence = _shade(scene, origin, dirs, t, surface, float(np.sqrt(K[0, 0] * K[1, 1])),
-                                   2 if supersample else 1)
+    colour, cos_incidence = _shade(scene, origin, dirs, t, surface, float(np.sqrt(K[0, 0] * K[1, 1])))
     pixels = height * width
     colour = colour.reshape(len(offsets), pixels, 3)
     rgb = colour[1:].mean(axis=0) if supersample else colour[0]
