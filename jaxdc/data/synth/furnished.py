@@ -27,8 +27,9 @@ import dataclasses
 
 import numpy as np
 
-from jaxdc.data.synth.furniture import BUILDERS, Item, extent
-from jaxdc.data.synth.primitives import TANGENT_AXES, intersect_part, intersect_room, surface_coordinates
+from jaxdc.data.synth.furniture import BUILDERS, Item
+from jaxdc.data.synth.primitives import (TANGENT_AXES, bounding_radius, intersect_part, intersect_room,
+                                         surface_coordinates)
 from jaxdc.data.synth.scene import Texture, rotation
 from jaxdc.data.synth.textures import shade_texture
 
@@ -106,7 +107,7 @@ def make_furnished_scene(rng: np.random.Generator) -> FurnishedScene:
             if all(np.hypot(x - fx, z - fz) > 0.9 for fx, fz in footprints):
                 break
         item = builder(rng, FLOOR_Y, x, z, rng.uniform(-np.pi, np.pi), body, trim)
-        reach = max(np.hypot(*(part.centre - (x, 0, z))[[0, 2]]) + extent(part) for part in item.parts)
+        reach = max(np.hypot(*(part.centre - (x, 0, z))[[0, 2]]) + bounding_radius(part) for part in item.parts)
         if z - reach < _CLEAR_Z:  # too close to the camera path: move it back (the camera is never inside it)
             item = _shifted(item, _CLEAR_Z + reach - z)
         footprints.append((x, item.centre[2]))
@@ -154,26 +155,31 @@ def _cast(scene: FurnishedScene, origin: np.ndarray, dirs: np.ndarray) -> tuple[
     """Nearest hit t (P,) and surface id (P,): 0..5 a room plane, 6 + n the n-th part over all items."""
     t, surface = intersect_room(scene.lo, scene.hi, origin, dirs)
     first = _PLANES
-    norms = np.linalg.norm(dirs, axis=1)
+    unit = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
+
+    def passing(rays: np.ndarray, centre: np.ndarray, radius: float) -> np.ndarray:
+        """The rays (indices) whose line passes within `radius` of `centre`: the only ones that can hit."""
+        offset = centre - origin
+        along = unit[rays] @ offset
+        return rays[offset @ offset - along**2 <= radius**2]
+
+    every = np.arange(len(dirs))
     for item in scene.items:
-        # bounding-sphere test: only rays passing within the radius of the item's centre can hit a part
-        to_centre = item.centre - origin
-        along = dirs @ to_centre / norms
-        near = np.flatnonzero(np.sum(to_centre**2) - along**2 <= item.radius**2)
+        near = passing(every, item.centre, item.radius)
         for n, part in enumerate(item.parts):
-            if near.size:
-                t_part = intersect_part(part, origin, dirs[near])[0]
-                closer = t_part < t[near]
-                t[near[closer]] = t_part[closer]
-                surface[near[closer]] = first + n
+            rays = passing(near, part.centre, bounding_radius(part)) if near.size else near
+            if rays.size:
+                t_part = intersect_part(part, origin, dirs[rays])[0]
+                closer = t_part < t[rays]
+                t[rays[closer]] = t_part[closer]
+                surface[rays[closer]] = first + n
         first += len(item.parts)
     return t, surface
 
 
-def _room_albedo(scene: FurnishedScene, plane: int, points: np.ndarray, footprint: np.ndarray):
-    """Albedo (P,3) and world normal (P,3) of hits on room plane `plane`, its decal included."""
-    axis, positive = divmod(plane, 2)
-    ta, tb = TANGENT_AXES[axis]
+def _room_albedo(scene: FurnishedScene, plane: int, points: np.ndarray, footprint: np.ndarray) -> np.ndarray:
+    """Albedo (P,3) of hits on room plane `plane`, its decal included."""
+    ta, tb = TANGENT_AXES[plane // 2]
     a, b = points[:, ta], points[:, tb]
     albedo = shade_texture(scene.textures[plane], a, b, footprint)
     decal = scene.decals[plane]
@@ -182,14 +188,13 @@ def _room_albedo(scene: FurnishedScene, plane: int, points: np.ndarray, footprin
         inside = (a >= a0) & (a <= a1) & (b >= b0) & (b <= b1)
         if inside.any():
             albedo[inside] = shade_texture(scene.textures[decal.texture], a[inside], b[inside], footprint[inside])
-    normal = np.zeros_like(points)
-    normal[:, axis] = -1.0 if positive else 1.0  # room normals point inward
-    return albedo, normal
+    return albedo
 
 
 def _shade(scene: FurnishedScene, origin: np.ndarray, dirs: np.ndarray, t: np.ndarray, surface: np.ndarray,
-           focal: float) -> tuple[np.ndarray, np.ndarray]:
-    """Colour (P,3) in [0,1] and |cos| of the incidence angle (P,) of every ray's hit."""
+           focal: float, coloured: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Colour (P,3) in [0,1] (0 where `coloured` (P,) bool is False: not needed) and |cos| of the incidence
+    angle (P,) of every ray's hit."""
     parts = [part for item in scene.items for part in item.parts]
     points = origin + t[:, None] * dirs
     unit = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
@@ -200,16 +205,18 @@ def _shade(scene: FurnishedScene, origin: np.ndarray, dirs: np.ndarray, t: np.nd
     for s in np.unique(surface):
         index = np.flatnonzero(surface == s)
         if s < _PLANES:
-            normal_guess = np.zeros(3)
-            normal_guess[s // 2] = 1.0
-            footprint = footprint_base[index] / np.maximum(np.abs(unit[index] @ normal_guess), 0.25)
-            albedo[index], normals[index] = _room_albedo(scene, int(s), points[index], footprint)
+            normals[index, s // 2] = -1.0 if s % 2 else 1.0  # room normals point inward
+            index = index[coloured[index]]
+            footprint = footprint_base[index] / np.maximum(np.abs(unit[index, s // 2]), 0.25)
+            albedo[index] = _room_albedo(scene, int(s), points[index], footprint)
             continue
         part = parts[s - _PLANES]
         _, local_point, local_normal = intersect_part(part, origin, dirs[index])
         normals[index] = local_normal @ part.rotation.T
+        keep = coloured[index]
+        index = index[keep]
         footprint = footprint_base[index] / np.maximum(np.abs(np.sum(unit[index] * normals[index], axis=1)), 0.25)
-        a, b = surface_coordinates(part, local_point, local_normal)
+        a, b = surface_coordinates(part, local_point[keep], local_normal[keep])
         albedo[index] = shade_texture(scene.textures[part.texture], a, b, footprint)
     to_light = scene.light - points
     distance = np.linalg.norm(to_light, axis=1)
@@ -233,8 +240,9 @@ def render_furnished_frame(scene: FurnishedScene, pose: np.ndarray, K: np.ndarra
     dirs = rays @ pose[:3, :3].T  # camera z = 1 on every ray, so the parameter t is the camera depth
     origin = pose[:3, 3]
     t, surface = _cast(scene, origin, dirs)
-    colour, cos_incidence = _shade(scene, origin, dirs, t, surface, float(np.sqrt(K[0, 0] * K[1, 1])))
     pixels = height * width
+    coloured = np.arange(len(dirs)) >= (pixels if supersample else 0)  # the centre rays' colour is not used
+    colour, cos_incidence = _shade(scene, origin, dirs, t, surface, float(np.sqrt(K[0, 0] * K[1, 1])), coloured)
     colour = colour.reshape(len(offsets), pixels, 3)
     rgb = colour[1:].mean(axis=0) if supersample else colour[0]
     return (rgb.reshape(height, width, 3).astype(np.float32), t[:pixels].reshape(height, width).astype(np.float32),

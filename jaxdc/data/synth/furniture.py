@@ -13,7 +13,7 @@ import dataclasses
 
 import numpy as np
 
-from jaxdc.data.synth.primitives import BOX, CYLINDER, SPHERE, Part
+from jaxdc.data.synth.primitives import BOX, CYLINDER, SPHERE, Part, bounding_radius
 from jaxdc.data.synth.scene import rotation
 
 
@@ -24,15 +24,6 @@ class Item:
     parts: tuple[Part, ...]
     centre: np.ndarray
     radius: float
-
-
-def extent(part: Part) -> float:
-    """Distance from a part's centre to its farthest point (metres)."""
-    if part.kind == BOX:
-        return float(np.linalg.norm(part.half))
-    if part.kind == CYLINDER:
-        return float(np.hypot(part.half[0], part.half[1]))
-    return float(part.half[0])
 
 
 def _item(local: list[tuple[str, tuple, tuple, np.ndarray, int]], floor_y: float, x: float, z: float,
@@ -46,7 +37,7 @@ def _item(local: list[tuple[str, tuple, tuple, np.ndarray, int]], floor_y: float
                   for kind, centre, half, spin, texture in local)
     centres = np.array([p.centre for p in parts])
     centre = centres.mean(axis=0)
-    radius = max(float(np.linalg.norm(p.centre - centre)) + extent(p) for p in parts)
+    radius = max(float(np.linalg.norm(p.centre - centre)) + bounding_radius(p) for p in parts)
     return Item(parts, centre, radius)
 
 

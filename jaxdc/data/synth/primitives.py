@@ -29,6 +29,15 @@ class Part:
     texture: int  # index into the scene's textures
 
 
+def bounding_radius(part: Part) -> float:
+    """Distance (metres) from a part's centre to its farthest point."""
+    if part.kind == BOX:
+        return float(np.linalg.norm(part.half))
+    if part.kind == CYLINDER:
+        return float(np.hypot(part.half[0], part.half[1]))
+    return float(part.half[0])
+
+
 def intersect_room(lo: np.ndarray, hi: np.ndarray, origin: np.ndarray,
                    dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Exit distance t (P,) and plane id 0..5 (axis * 2 + (direction > 0)) of rays from inside the
