@@ -1,6 +1,7 @@
 """Statistics of the synthetic scenes of both styles (rooms, furnished), and the time to render the demo's data.
 
-    python benchmarks/scene_stats.py [--out results/scene_stats] [--quick] [--timing]
+    python benchmarks/scene_stats.py [--out results/scene_stats] [--quick]
+    python benchmarks/scene_stats.py --timing [--out results/scene_stats]
 
 For each style at 96x128 (SCENES_SMALL scenes) and 240x320 (SCENES_LARGE scenes), FRAMES frames a scene,
 rendered with `render_sequence` from seeds `scene_seed(SEED, k)`:
@@ -15,11 +16,12 @@ rendered with `render_sequence` from seeds `scene_seed(SEED, k)`:
                     k and once with the LINEAR interpolation (`jaxdc.eval.baselines.linear_fill`) of 500
                     uniform sparse points (drawn, as the dataset's default variant, from the true depth
                     for rooms and from the sensor depth for furnished); over the pixels valid in both warps.
---timing also renders the demo's dataset (`jaxdc.workflows.demo.FULL`: scenes x frames at its size) with
-`render_dataset` once per style, files included, and records the wall time and the load average.
+--timing instead renders the demo's dataset (`jaxdc.workflows.demo.FULL`: scenes x frames at its size) with
+`render_dataset` once per style, files included, and records the wall time, the process's CPU time (less
+sensitive than the wall time to other processes on shared cores) and the load average.
 --quick: one scene of two frames at 24x32 (to check that the script runs; its numbers mean nothing).
 
-Writes stats.json and stats.md (and with --timing render_time.json and render_time.md) in --out.
+Writes stats.json and stats.md (with --timing: render_time.json and render_time.md) in --out.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import tempfile
 import time
 
 import cv2
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -54,11 +57,14 @@ DEPTH_BINS = (0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, np.inf)
 NYU_DEPTH_RANGE = "about 0.5-10 (the Kinect's working range; NYU protocols cap depth at 10 m)"
 
 
+_inverse_warp = jax.jit(inverse_warp)  # one compilation per image size, not one per operation
+
+
 def photometric_contrast(rgb_i: np.ndarray, rgb_j: np.ndarray, depths: list[np.ndarray], K: np.ndarray,
                          T_ij: np.ndarray) -> list[tuple[float, int]]:
     """For each depth map (H,W) metres of view i: (sum of |I_i - warp(I_j)| over the pixels valid in every
     warp and the 3 channels, on 0-255; number of such pixels). rgb (H,W,3) in [0,1], K (3,3), T_ij (4,4)."""
-    warps = [inverse_warp(jnp.asarray(rgb_j[None], jnp.float32), jnp.asarray(depth[None, ..., None], jnp.float32),
+    warps = [_inverse_warp(jnp.asarray(rgb_j[None], jnp.float32), jnp.asarray(depth[None, ..., None], jnp.float32),
                           jnp.asarray(K[None], jnp.float32), jnp.asarray(T_ij[None], jnp.float32))
              for depth in depths]
     valid = np.all([np.asarray(v)[0, ..., 0] > 0 for _, v in warps], axis=0)
@@ -120,7 +126,7 @@ def stats_markdown(results: list[dict]) -> str:
              "", "| statistic | " + " | ".join(head) + " | NYU-Depth-v2 (published) |",
              "| --- | " + " | ".join("---:" for _ in head) + " | --- |"]
     rows = [("pixels within 3 px of a depth edge", "edge_band_fraction", "{:.1%}"),
-            ("pixels without a sensor value", "sensor_hole_fraction", "{:.1%}"),
+            ("pixels without a sensor value (rooms: no sensor model)", "sensor_hole_fraction", "{:.1%}"),
             ("SIFT keypoints per frame", "sift_keypoints_per_frame", "{:.0f}"),
             ("photometric contrast, true depth [0-255]", "photometric_true_depth", "{:.2f}"),
             ("photometric contrast, linear-interpolated depth [0-255]", "photometric_linear_depth", "{:.2f}")]
@@ -143,10 +149,10 @@ def render_timing() -> dict:
     times = {}
     for style in STYLES:
         with tempfile.TemporaryDirectory() as folder:
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             render_dataset(folder, scenes=FULL.scenes, frames=FULL.frames, height=FULL.height, width=FULL.width,
                            seed=SEED, test_scenes=FULL.test_scenes, style=style)
-            times[style] = time.perf_counter() - start
+            times[style] = {"wall": time.perf_counter() - start, "cpu": time.process_time() - start_cpu}
     return {"scenes": FULL.scenes, "frames": FULL.frames, "height": FULL.height, "width": FULL.width,
             "seconds": times, "load_average_after": list(os.getloadavg())}
 
@@ -159,26 +165,27 @@ def timing_markdown(timing: dict, machine: dict) -> str:
         f"per style on {machine['cores']} cores ({machine['cpu']}), load average "
         f"{machine['load_average_at_start']} before and {timing['load_average_after']} after: other processes "
         "on shared cores inflate these times.", "",
-        "| style | seconds |", "| --- | ---: |"] + [f"| {s} | {t:.1f} |" for s, t in timing["seconds"].items()])
+        "| style | wall time [s] | CPU time [s] |", "| --- | ---: | ---: |"]
+        + [f"| {s} | {t['wall']:.1f} | {t['cpu']:.1f} |" for s, t in timing["seconds"].items()])
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="results/scene_stats")
     parser.add_argument("--quick", action="store_true", help="one scene of two frames at 24x32")
-    parser.add_argument("--timing", action="store_true", help="also time rendering the demo's dataset")
+    parser.add_argument("--timing", action="store_true", help="time rendering the demo's dataset instead")
     args = parser.parse_args(argv)
     plan = [(24, 32, 1, 2)] if args.quick else [(96, 128, SCENES_SMALL, FRAMES), (240, 320, SCENES_LARGE, FRAMES)]
     machine = machine_info(("cv2",))
-    results = [style_statistics(style, h, w, scenes, frames) for h, w, scenes, frames in plan for style in STYLES]
-    markdown = stats_markdown(results)
-    print(markdown)
-    save_results({"machine": machine, "results": results}, markdown, args.out, "stats")
     if args.timing:
         timing = render_timing()
         markdown = timing_markdown(timing, machine)
-        print(markdown)
         save_results({"machine": machine, "timing": timing}, markdown, args.out, "render_time")
+    else:
+        results = [style_statistics(style, h, w, scenes, frames) for h, w, scenes, frames in plan for style in STYLES]
+        markdown = stats_markdown(results)
+        save_results({"machine": machine, "results": results}, markdown, args.out, "stats")
+    print(markdown)
     return 0
 
 

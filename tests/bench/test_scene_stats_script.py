@@ -47,3 +47,18 @@ def test_photometric_contrast_is_smallest_with_the_true_depth_and_pose(script):
     shifted[:3, 3] += [0.1, 0.0, 0.0]
     (moved_sum, moved_count), = script.photometric_contrast(seq.rgb[0], seq.rgb[1], [seq.depth[0]], seq.K, shifted)
     assert moved_sum / (3 * moved_count) > 1.5 * true_mean  # and so does a wrong pose
+
+
+def test_timing_renders_the_demos_plan_for_both_styles(script, tmp_path, monkeypatch):
+    import dataclasses
+
+    from jaxdc.workflows import demo
+    monkeypatch.setattr(demo, "FULL", dataclasses.replace(demo.FULL, scenes=1, test_scenes=0, frames=1, height=16,
+                                                          width=24))
+    assert script.main(["--timing", "--out", str(tmp_path)]) == 0
+    with open(tmp_path / "render_time.json") as f:
+        timing = json.load(f)["timing"]
+    assert (timing["scenes"], timing["frames"], timing["height"], timing["width"]) == (1, 1, 16, 24)
+    assert sorted(timing["seconds"]) == sorted(synth.STYLES)
+    assert all(t["wall"] > 0 and t["cpu"] > 0 for t in timing["seconds"].values())
+    assert "| furnished |" in (tmp_path / "render_time.md").read_text()

@@ -61,6 +61,7 @@ class FurnishedScene:
 
 
 def _texture(rng: np.random.Generator, salt: int, dark: bool) -> Texture:
+    """A random texture (as the rooms style's, with smaller patterns); dark: albedos scaled to 5-15 %."""
     colours = rng.uniform(0.05, 0.95, (3, 3))
     colours[2] = np.where(colours[0] > 0.5, colours[2] * 0.4, 0.6 + colours[2] * 0.4)  # pattern contrasts base
     if dark:  # black plastic, dark metal: little light reflected

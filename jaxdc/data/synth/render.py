@@ -2,14 +2,14 @@
 
 `render_sequence` renders a sequence of either style; this module renders the `rooms` style itself
 (the `furnished` style's scene, camera path and frames are in furnished.py, its sensor in sensor.py).
-In the `rooms` style every pixel's ray is intersected analytically with the room and the boxes (nearest hit wins), so depth
-is exact at every pixel centre and every pixel is valid. Surfaces carry procedural textures defined in
-their own 2-D surface coordinates (multi-scale value noise mixed with checkers, stripes or blobs, plus
-spots of two sizes; a palette per surface), shaded by a view-independent Lambertian term, so a surface
-point has (nearly) the same colour in every frame: warping one frame into another with the true depth
-and pose reproduces it up to resampling. Texture detail finer than ~2 pixels is faded out analytically
-(anti-aliasing), so small renders are smoother rather than aliased; that fade is the only
-view-dependent part.
+In the `rooms` style every pixel's ray is intersected analytically with the room and the boxes (nearest
+hit wins), so depth is exact at every pixel centre and every pixel is valid. Surfaces carry procedural
+textures (textures.py) defined in their own 2-D surface coordinates (multi-scale value noise mixed with
+checkers, stripes or blobs, plus spots of two sizes; a palette per surface), shaded by a view-independent
+Lambertian term, so a surface point has (nearly) the same colour in every frame: warping one frame into
+another with the true depth and pose reproduces it up to resampling. Texture detail finer than ~2 pixels
+is faded out analytically (anti-aliasing), so small renders are smoother rather than aliased; that fade
+is the only view-dependent part.
 
 Pixels: u = column, v = row, centres at integers; depth is the z coordinate in the camera frame (metres).
 """

@@ -153,8 +153,9 @@ def render_dataset(out: str | os.PathLike, scenes: int, frames: int, height: int
     (seed, scene, frame, variant), so the output is byte-identical for the same arguments. The ground
     truth is the true depth. Sparse samples are taken from the 16-bit-quantised true depth (style
     "rooms": sparse and ground-truth PNGs agree exactly at sampled pixels), or from the 16-bit-quantised
-    sensor depth where the style has a sensor model ("furnished": noisy values, no sample in a hole). The last `test_scenes` scenes (default `default_test_scenes`) form the
-    test split. Existing files under `out` are overwritten, others left alone. Returns `out` as a str.
+    sensor depth where the style has a sensor model ("furnished": noisy values, no sample in a hole).
+    The last `test_scenes` scenes (default `default_test_scenes`) form the test split. Existing files
+    under `out` are overwritten, others left alone. Returns `out` as a str.
     """
     test_scenes = checked_test_scenes(scenes, frames, test_scenes, "render_dataset")
     if style not in STYLES:
