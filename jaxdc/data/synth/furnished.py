@@ -35,7 +35,8 @@ from jaxdc.data.synth.textures import shade_texture
 
 FLOOR_Y, CEILING_Y, NEAR_WALL_Z = 1.35, -1.25, -1.5  # metres (y points down)
 SUBPIXEL_OFFSETS = ((-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25))  # (du, dv) of the colour rays
-_CLEAR_Z = 0.45  # metres: every item lies beyond this z; the camera path stays below z = 0.1
+_CLEAR_Z = 0.3  # metres: every item lies beyond this z; the camera path stays below z = 0.0 (+ sway)
+_NEAR_ITEMS = 2  # the first items of a scene stand right in front of the camera path
 _PLANES = 6  # room planes x-, x+, y-, y+, z-, z+ (ids axis * 2 + (outward direction > 0))
 
 
@@ -93,7 +94,7 @@ def make_furnished_scene(rng: np.random.Generator) -> FurnishedScene:
         else:
             decals.append(None)
     items, footprints = [], []
-    for _ in range(int(rng.integers(8, 15))):
+    for number in range(int(rng.integers(8, 15))):
         builder = BUILDERS[int(rng.choice(len(BUILDERS), p=[0.25, 0.25, 0.15, 0.15, 0.2]))]
         if rng.random() < 0.2:  # camouflage: the texture of the floor (3) or the far wall (5) behind it
             body = 3 if rng.random() < 0.5 else 5
@@ -103,8 +104,10 @@ def make_furnished_scene(rng: np.random.Generator) -> FurnishedScene:
         textures.append(_texture(rng, len(textures), dark=rng.random() < 0.6))
         trim = len(textures) - 1
         for _attempt in range(10):  # a free spot on the floor, in front of the camera path
-            # z biased towards the camera, so that near clutter occludes far clutter
-            x, z = rng.uniform(-half_x + 0.4, half_x - 0.4), 0.5 + (far_z - 1.0) * rng.random() ** 1.5
+            if number < _NEAR_ITEMS:  # right in front of the camera path: clutter at 0.5-1.5 m
+                x, z = rng.uniform(-1.0, 1.0), rng.uniform(_CLEAR_Z, 1.2)
+            else:  # z biased towards the camera, so that near clutter occludes far clutter
+                x, z = rng.uniform(-half_x + 0.4, half_x - 0.4), _CLEAR_Z + (far_z - 0.8) * rng.random() ** 1.5
             if all(np.hypot(x - fx, z - fz) > 0.9 for fx, fz in footprints):
                 break
         item = builder(rng, FLOOR_Y, x, z, rng.uniform(-np.pi, np.pi), body, trim)
@@ -119,7 +122,7 @@ def make_furnished_scene(rng: np.random.Generator) -> FurnishedScene:
 
 def handheld_trajectory(rng: np.random.Generator, frames: int, translation_per_frame: float,
                         rotation_deg: float) -> np.ndarray:
-    """Camera-to-world poses (F,4,4) of a hand-held camera near the room's near end (z in [-1.0, 0.1]).
+    """Camera-to-world poses (F,4,4) of a hand-held camera near the room's near end (z in [-1.1, 0.0]).
 
     Translation: a drift of `translation_per_frame` metres per frame (a random direction in x-z, reversed
     when it would leave the allowed box) plus sways of 1-3 cm at two low frequencies per axis. Rotation:
@@ -129,8 +132,8 @@ def handheld_trajectory(rng: np.random.Generator, frames: int, translation_per_f
     heading = rng.uniform(-np.pi, np.pi)
     velocity = translation_per_frame * np.array([np.cos(heading), 0.0, np.sin(heading)])
     # eye height 1.0-1.3 m (y = 0.05-0.35 above a floor at y = 1.35), below the tallest items
-    position = np.array([rng.uniform(-0.8, 0.8), rng.uniform(0.05, 0.35), rng.uniform(-0.8, -0.1)])
-    lower, upper = np.array([-1.5, 0.0, -1.0]), np.array([1.5, 0.4, 0.1])
+    position = np.array([rng.uniform(-0.8, 0.8), rng.uniform(0.05, 0.35), rng.uniform(-0.9, -0.2)])
+    lower, upper = np.array([-1.5, 0.0, -1.1]), np.array([1.5, 0.4, 0.0])
     drift = np.empty((frames, 3))
     for k in range(frames):
         drift[k] = position
