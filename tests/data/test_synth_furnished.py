@@ -127,7 +127,7 @@ def test_handheld_trajectory_is_smooth_with_rotation_jitter():
     poses = furnished.handheld_trajectory(np.random.default_rng(3), 40, 0.04, 8.0)
     step = np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1)
     assert np.all(step > 0.005) and np.all(step < 0.12)
-    assert np.all(poses[:, 2, 3] <= 0.1 + 0.07)  # stays at the near end, in front of every item
+    assert np.all(poses[:, 2, 3] <= 0.0 + 0.06)  # drift box ends at z = 0, sways add <= 6 cm
     # jitter: the frame-to-frame rotation changes direction (a pure sinusoid would have smooth angles)
     angles = np.array([np.arctan2(p[0, 2], p[2, 2]) for p in poses[:, :3, :3]])
     second_difference = np.diff(angles, 2)
