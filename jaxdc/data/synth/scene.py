@@ -30,7 +30,7 @@ class Box:
 
 @dataclasses.dataclass(frozen=True)
 class Texture:
-    """The parameters of one surface's procedural texture (evaluated by `render._shade_texture`)."""
+    """The parameters of one surface's procedural texture (evaluated by `textures.shade_texture`)."""
 
     colours: np.ndarray  # (3,3) three RGB albedos mixed by noise and pattern
     frequency: float  # base frequency of the value noise (cycles per metre)
