@@ -21,8 +21,8 @@ newer damaged ones to damaged_checkpoints/ (so that the run's next save at that 
 `max_to_keep` only ever count good checkpoints). `load_model` falls back the same way without
 moving anything, unless one step folder was asked for.
 
-`load_model` takes the workdir, its checkpoints/ folder, or one checkpoints/<step> folder; the first two
-mean the newest good step.
+`load_model` takes the workdir, its checkpoints/ folder, or one checkpoints/<step> folder (the first two
+mean the newest good step), or a single-file model (`jaxdc.train.model_file`).
 """
 
 from __future__ import annotations
@@ -80,6 +80,14 @@ def non_finite_leaves(tree) -> list[str]:
 
 def _model_item(state: TrainState) -> dict:
     return {"params": state.params, "rest": state.rest}
+
+
+def split_model(model: nnx.Module) -> tuple[nnx.GraphDef, dict]:
+    """(graphdef, {"params", "rest"}) of a network: its variables as a checkpoint's model item holds them,
+    so that their `state_digest` is the checkpoint's model digest. `nnx.merge(graphdef, item["params"],
+    item["rest"])` rebuilds it."""
+    graphdef, params, rest = nnx.split(model, nnx.Param, ...)
+    return graphdef, {"params": params, "rest": rest}
 
 
 def _train_item(state: TrainState) -> dict:
@@ -220,11 +228,9 @@ def _locate(path: str | os.PathLike) -> tuple[str, int | None]:
 
 def _load_verified(manager: ocp.CheckpointManager, step: int) -> tuple[nnx.Module, Config]:
     config = config_from_dict(manager.restore(step, args=ocp.args.Composite(config=ocp.args.JsonRestore()))["config"])
-    abstract_model = nnx.eval_shape(lambda: build_model(config))
-    graphdef, params, rest = nnx.split(abstract_model, nnx.Param, ...)
+    graphdef, abstract = split_model(nnx.eval_shape(lambda: build_model(config)))
     device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
-    target = jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=device),
-                          {"params": params, "rest": rest})
+    target = jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=device), abstract)
     items = {"model": ocp.args.StandardRestore(target)}
     # A step written before checkpoints carried a checksum has no "integrity" item: for evaluation and
     # inference it is still read (its values checked finite) with a note; `--resume` refuses it.
@@ -245,8 +251,23 @@ def _load_verified(manager: ocp.CheckpointManager, step: int) -> tuple[nnx.Modul
     return model, config
 
 
-def load_model(checkpoint_dir: str | os.PathLike) -> tuple[nnx.Module, Config]:
-    """(network in eval mode, its Config) from a training checkpoint, for evaluation and inference.
+def load_model(path: str | os.PathLike) -> tuple[nnx.Module, Config]:
+    """(network in eval mode, its Config) from a training checkpoint or a model file, for evaluation,
+    inference and fine-tuning.
+
+    path: a `.npz` model file (`jaxdc.train.model_file`), or what `load_checkpoint` takes.
+    """
+    if os.path.isfile(path):
+        # Deferred: the model-file module builds on this one's digest and loader.
+        from jaxdc.train.model_file import load_model_file
+        model, config, _ = load_model_file(path)
+        return model, config
+    model, config, _ = load_checkpoint(path)
+    return model, config
+
+
+def load_checkpoint(checkpoint_dir: str | os.PathLike) -> tuple[nnx.Module, Config, int]:
+    """(network in eval mode, its Config, its step) from a training checkpoint.
 
     checkpoint_dir: a train workdir or its checkpoints/ folder (the newest good step, with a message for
     each damaged one skipped), or one checkpoints/<step> (InputDataError if it is damaged).
@@ -261,14 +282,14 @@ def load_model(checkpoint_dir: str | os.PathLike) -> tuple[nnx.Module, Config]:
         problems = []
         for candidate in steps:
             try:
-                loaded = _load_verified(manager, candidate)
+                model, config = _load_verified(manager, candidate)
             except Exception as error:  # noqa: BLE001 - any failure to read a step makes it damaged
                 problems.append(f"step {candidate}: {_reason(error)}")
                 print(f"{directory}: checkpoint step {candidate} is damaged ({_reason(error)})", file=sys.stderr)
                 continue
             if problems:
                 print(f"{directory}: using step {candidate}, the newest good checkpoint", file=sys.stderr)
-            return loaded
+            return model, config, candidate
     finally:
         manager.close()
     raise InputDataError(directory, "no usable checkpoint: " + "; ".join(problems))
@@ -282,7 +303,7 @@ def _parameter_shapes(model: nnx.Module) -> list[tuple[str, tuple[int, ...], str
 
 def initial_model(config: Config) -> nnx.Module:
     """The network a fresh run of `config` starts from: `build_model(config)`, or, with
-    config.train.init_checkpoint, that checkpoint's network (fine-tuning).
+    config.train.init_checkpoint, that checkpoint's or model file's network (fine-tuning).
 
     The checkpoint's parameters must have the shapes `config.model` builds (ConfigError naming the model
     fields that differ otherwise); model fields that leave the parameters' shapes alone (e.g. `remat`,
