@@ -64,12 +64,12 @@ def _check_output_folder(path: str, flag: str) -> None:
         raise ConfigError(f"{flag} {path}: is a file, not a folder (choose a folder to write into)")
 
 
-def _check_output_file(path: str | None, flag: str) -> None:
+def _check_output_file(path: str | None, flag: str, example: str = "poses_train.npz") -> None:
     """ConfigError (exit 2) if `path`, to be written as a file, is an existing folder."""
     from jaxdc.errors import ConfigError
     if path is not None and os.path.isdir(path):
         raise ConfigError(f"{flag} {path}: is a folder, not a file (name the file to write, e.g. {flag} "
-                          f"{os.path.join(path, 'poses_train.npz')})")
+                          f"{os.path.join(path, example)})")
 
 
 # --- subcommands -------------------------------------------------------------------------------------
@@ -233,6 +233,29 @@ def _run_complete(args) -> int:
                             checkpoint=args.checkpoint, out=args.out, overwrite=args.overwrite)
 
 
+def _export_parser(sub) -> None:
+    p = sub.add_parser("export", help="a training checkpoint's network -> one .npz model file (for --checkpoint, --init)")
+    p.add_argument("--checkpoint", required=True,
+                   help="train workdir (its newest good step) or one checkpoints/<step> folder")
+    p.add_argument("--out", required=True, help="model file to write, FILE.npz")
+    p.add_argument("--overwrite", action="store_true", help="replace FILE if it exists (default: refuse)")
+    p.add_argument("--training-command", default=None, metavar="TEXT",
+                   help="the command that trained the checkpoint, recorded in the file's provenance")
+    p.set_defaults(run=_run_export)
+
+
+def _run_export(args) -> int:
+    from jaxdc.errors import ConfigError
+    _check_output_file(args.out, "--out", example="model.npz")
+    if not args.out.endswith(".npz"):
+        raise ConfigError(f"--out {args.out}: a model file is named FILE.npz")
+    from jaxdc.train.model_file import describe, export_checkpoint
+    path, provenance = export_checkpoint(args.checkpoint, args.out, overwrite=args.overwrite,
+                                         training_command=args.training_command)
+    print(f"model file written: {path} ({describe(provenance)})")
+    return 0
+
+
 def _bench_parser(sub) -> None:
     p = sub.add_parser("bench", help="propagation throughput and JAX vs PyTorch parity")
     p.add_argument("--parity", action="store_true", help="print the JAX vs PyTorch numerics comparison")
@@ -268,7 +291,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for add in (_synth_parser, _poses_parser, _train_parser, _eval_parser, _ablate_parser,
-                _complete_parser, _bench_parser, _demo_parser):
+                _complete_parser, _export_parser, _bench_parser, _demo_parser):
         add(sub)
     return parser
 

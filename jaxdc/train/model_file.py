@@ -48,6 +48,11 @@ def _named_leaves(tree) -> list[tuple[str, object]]:
     return [(_variable_name(path), leaf) for path, leaf in jax.tree_util.tree_flatten_with_path(tree)[0]]
 
 
+def _refuse_existing(path: str | os.PathLike, overwrite: bool) -> None:
+    if os.path.exists(path) and not overwrite:
+        raise InputDataError(path, "exists already: choose another file, or pass --overwrite")
+
+
 def save_model_file(path: str | os.PathLike, model: nnx.Module, config: Config, provenance: dict,
                     overwrite: bool = False) -> str:
     """Writes `model` (built from `config`) and `provenance` (JSON-ready) to the model file `path`.
@@ -57,8 +62,7 @@ def save_model_file(path: str | os.PathLike, model: nnx.Module, config: Config, 
     Returns the path.
     """
     path = os.fspath(path)
-    if os.path.exists(path) and not overwrite:
-        raise InputDataError(path, "exists already: choose another file, or pass --overwrite")
+    _refuse_existing(path, overwrite)
     _, variables = split_model(model)
     bad = non_finite_leaves(variables)
     if bad:
@@ -148,6 +152,7 @@ def export_checkpoint(checkpoint: str | os.PathLike, out: str | os.PathLike, ove
     command: the command line that exports (default: this process's); training_command: the command that
     trained the checkpoint, when known (recorded for the model card). Returns (path, provenance).
     """
+    _refuse_existing(out, overwrite)  # before the checkpoint is read
     model, config, step = load_checkpoint(checkpoint)
     provenance = {
         "command": command if command is not None else " ".join(["jaxdc", *sys.argv[1:]]),

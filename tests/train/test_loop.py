@@ -96,6 +96,41 @@ def test_load_model_accepts_workdir_checkpoints_folder_and_step_folder(runs):
     assert any(not np.array_equal(a, b) for a, b in zip(variables(latest), variables(step_2)))
 
 
+def test_export_writes_the_newest_good_step_or_a_named_one_as_a_model_file(runs, tmp_path, capsys):
+    from jaxdc.cli import main
+    from jaxdc.train.checkpoint import split_model, state_digest
+    from jaxdc.train.model_file import load_model_file
+
+    workdir = runs["full_dir"]
+    out = tmp_path / "model.npz"
+    assert main(["export", "--checkpoint", workdir, "--out", str(out), "--training-command", "jaxdc train ..."]) == 0
+    assert f"model file written: {out}" in capsys.readouterr().out
+    model, config, provenance = load_model_file(out)
+    assert config == tiny_config(runs["root"], workdir)
+    assert provenance["steps"] == 4 and provenance["seed"] == 0 and provenance["checkpoint"] == workdir
+    assert provenance["command"].startswith("jaxdc ") and provenance["training_command"] == "jaxdc train ..."
+    assert provenance["date"].endswith("+00:00")
+    latest, _ = load_model(workdir)
+    assert state_digest(split_model(model)[1]) == state_digest(split_model(latest)[1])
+    # A named step; its network differs from the newest (the control that the digests above can differ).
+    step_2 = tmp_path / "step2.npz"
+    assert main(["export", "--checkpoint", os.path.join(workdir, "checkpoints", "2"), "--out", str(step_2)]) == 0
+    assert load_model_file(step_2)[2]["steps"] == 2
+    assert state_digest(split_model(load_model_file(step_2)[0])[1]) != state_digest(split_model(latest)[1])
+    # An existing file is not replaced without --overwrite; a folder or a name without .npz is an argument error.
+    before = out.read_bytes()
+    for argv, code, message in (([str(out)], 1, "model.npz: exists already"),
+                                ([str(tmp_path)], 2, "is a folder, not a file"),
+                                ([str(tmp_path / "model.pkl")], 2, "a model file is named FILE.npz")):
+        with pytest.raises(SystemExit) as exit_info:
+            main(["export", "--checkpoint", os.path.join(workdir, "checkpoints", "2"), "--out", *argv])
+        assert exit_info.value.code == code and message in capsys.readouterr().err, argv
+    assert out.read_bytes() == before
+    assert main(["export", "--checkpoint", os.path.join(workdir, "checkpoints", "2"), "--out", str(out),
+                 "--overwrite"]) == 0
+    assert load_model_file(out)[2]["steps"] == 2
+
+
 def test_a_resumed_state_shares_the_compilation_of_a_fresh_one(runs):
     """The `runs` fixture trains from a fresh state and from a restored one through the one shared step of
     these settings: one cache entry, whatever other test module ran before. A restored array that came back
@@ -160,6 +195,22 @@ def test_init_checkpoint_starts_a_fresh_run_from_a_trained_network(runs, tmp_pat
     summary = loop.train(replace_train(config, num_steps=1, checkpoint_every=1))
     first = read_lines(summary["workdir"])[0]
     assert first["step"] == 1 and first["loss"] != read_lines(runs["full_dir"])[0]["loss"]
+
+
+def test_init_from_a_model_file_starts_from_its_network(runs, tmp_path):
+    from jaxdc.train.checkpoint import initial_model
+    from jaxdc.train.model_file import export_checkpoint
+    from tiny_setup import replace_train
+
+    path, _ = export_checkpoint(runs["full_dir"], tmp_path / "model.npz", command="test")
+    config = replace_train(tiny_config(runs["root"], str(tmp_path / "tuned")), init_checkpoint=path)
+    trained, _ = load_model(runs["full_dir"])
+    for a, b in zip(variables(initial_model(config)), variables(trained)):
+        np.testing.assert_array_equal(a, b)
+    # Control: an exported step 2 is another start, so the equality above is the file's doing.
+    other, _ = export_checkpoint(os.path.join(runs["full_dir"], "checkpoints", "2"), tmp_path / "2.npz", command="t")
+    started = variables(initial_model(replace_train(config, init_checkpoint=other)))
+    assert any(not np.array_equal(a, b) for a, b in zip(started, variables(trained)))
 
 
 def test_a_checkpoint_without_checksum_loads_for_inference_with_a_note(runs, tmp_path, capsys):
