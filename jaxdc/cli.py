@@ -148,7 +148,8 @@ def _train_parser(sub) -> None:
     _add_config_args(p)
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in the workdir")
     p.add_argument("--init", metavar="CHECKPOINT", default=None,
-                   help="fine-tune: start from this checkpoint's network (fresh optimiser, step 0); the same as "
+                   help="fine-tune: start from this checkpoint's or .npz model file's network (fresh optimiser, "
+                        "step 0; e.g. the shipped model, `python -m jaxdc.pretrained`); the same as "
                         "--set train.init_checkpoint=CHECKPOINT")
     _add_allow_config_change(p)
     p.set_defaults(run=_run_train)
@@ -172,8 +173,9 @@ def _run_train(args) -> int:
 
 def _eval_parser(sub) -> None:
     p = sub.add_parser("eval", help="evaluate checkpoints and baselines; write JSON + Markdown tables")
-    p.add_argument("--checkpoint", action="append", default=[], required=True,
-                   help="checkpoint folder (repeat for an ablation table)")
+    p.add_argument("--checkpoint", action="append", default=[],
+                   help="train workdir, checkpoints/<step> folder or .npz model file (repeat for an ablation "
+                        "table); default: the shipped model")
     p.add_argument("--data", required=True, help="dataset root")
     p.add_argument("--dataset", choices=("synthetic", "void", "nyu", "tum"), default=None,
                    help="the kind of data at --data, read with its reader (default: detected from the files)")
@@ -192,6 +194,9 @@ def _eval_parser(sub) -> None:
 def _run_eval(args) -> int:
     _check_output_folder(args.out, "--out")
     from jaxdc.workflows.evaluate_checkpoints import run_eval_command
+    if not args.checkpoint:
+        from jaxdc.pretrained import default_checkpoint
+        args.checkpoint = [default_checkpoint("eval")]
     return run_eval_command(checkpoints=args.checkpoint, data=args.data, protocol=args.protocol,
                             sparsity=args.sparsity, split=args.split, out=args.out, dataset=args.dataset,
                             variant=args.variant)
@@ -220,7 +225,8 @@ def _complete_parser(sub) -> None:
                                                    "of images, a folder of <stem>.png")
     p.add_argument("--K", dest="intrinsics", required=True,
                    help="3x3 intrinsics text file (for every image), or a folder of <stem>.txt")
-    p.add_argument("--checkpoint", required=True, help="checkpoint folder")
+    p.add_argument("--checkpoint", default=None,
+                   help="train workdir, checkpoints/<step> folder or .npz model file (default: the shipped model)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--overwrite", action="store_true", help="replace output files that exist (default: refuse)")
     p.set_defaults(run=_run_complete)
@@ -229,6 +235,9 @@ def _complete_parser(sub) -> None:
 def _run_complete(args) -> int:
     _check_output_folder(args.out, "--out")  # before the network runs
     from jaxdc.workflows.complete import complete_command
+    if args.checkpoint is None:
+        from jaxdc.pretrained import default_checkpoint
+        args.checkpoint = default_checkpoint("complete")
     return complete_command(rgb=args.rgb, sparse=args.sparse, intrinsics=args.intrinsics,
                             checkpoint=args.checkpoint, out=args.out, overwrite=args.overwrite)
 

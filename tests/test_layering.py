@@ -10,14 +10,16 @@ import jaxdc
 PACKAGE = pathlib.Path(jaxdc.__file__).parent
 
 # layer -> layers it must never import, at any scope
+# (pretrained: the shipped model file and its loader, above train)
 FORBIDDEN = {
-    "eval": {"train", "poses", "workflows", "cli"},
-    "train": {"workflows", "cli"},
-    "poses": {"workflows", "cli", "train", "eval"},
-    "data": {"workflows", "cli", "train", "eval", "model"},
-    "model": {"workflows", "cli", "train", "eval", "data", "poses", "losses"},
-    "losses": {"workflows", "cli", "train", "eval", "data", "poses", "model"},
-    "geometry": {"workflows", "cli", "train", "eval", "data", "poses", "model", "losses"},
+    "pretrained": {"workflows", "cli"},
+    "eval": {"pretrained", "train", "poses", "workflows", "cli"},
+    "train": {"pretrained", "workflows", "cli"},
+    "poses": {"pretrained", "workflows", "cli", "train", "eval"},
+    "data": {"pretrained", "workflows", "cli", "train", "eval", "model"},
+    "model": {"pretrained", "workflows", "cli", "train", "eval", "data", "poses", "losses"},
+    "losses": {"pretrained", "workflows", "cli", "train", "eval", "data", "poses", "model"},
+    "geometry": {"pretrained", "workflows", "cli", "train", "eval", "data", "poses", "model", "losses"},
 }
 
 

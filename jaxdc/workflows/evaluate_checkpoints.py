@@ -11,20 +11,25 @@ import os
 
 from jaxdc.config import Config
 from jaxdc.eval.evaluate import Network, evaluate_networks, network_label, write_results
+from jaxdc.pretrained import SHIPPED_LABEL, SHIPPED_MODEL
 
 
 def _labels(paths: list[str], configs: list[Config]) -> list[str]:
-    """Row labels: "Ours" for one checkpoint; else the config names, or the folder names if those repeat."""
-    if len(paths) == 1:
-        return ["Ours"]
-    names = [c.name for c in configs]
-    if len(set(names)) == len(names):
-        return names
-    return [os.path.basename(os.path.normpath(p)) for p in paths]
+    """Row labels: SHIPPED_LABEL for the shipped model; of the others, "Ours" for one checkpoint, else the
+    config names, or the folder names if those repeat."""
+    shipped = [os.path.abspath(p) == SHIPPED_MODEL for p in paths]
+    others = [(p, c) for p, c, is_shipped in zip(paths, configs, shipped) if not is_shipped]
+    names = [c.name for _, c in others]
+    if len(others) == 1:
+        names = ["Ours"]
+    elif len(set(names)) != len(names):
+        names = [os.path.basename(os.path.normpath(p)) for p, _ in others]
+    named = iter(names)
+    return [SHIPPED_LABEL if is_shipped else next(named) for is_shipped in shipped]
 
 
 def load_networks(checkpoints: list[str]) -> list[Network]:
-    """Loads each checkpoint with `jaxdc.train.checkpoint.load_model`."""
+    """Loads each checkpoint (a training checkpoint or a model file) with `jaxdc.train.checkpoint.load_model`."""
     from jaxdc.train.checkpoint import load_model
 
     loaded = [load_model(path) for path in checkpoints]
