@@ -2,6 +2,8 @@
 
 import os
 
+import cv2
+import numpy as np
 import pytest
 
 
@@ -19,3 +21,19 @@ def torch():
             pytest.fail("torch is required (JAXDC_REQUIRE_TORCH=1) but not installed")
         pytest.skip("torch not installed: pip install torch==2.13.0 (the 'reference' extra)")
     return torch_module
+
+
+@pytest.fixture
+def user_image(tmp_path) -> tuple[str, str, str]:
+    """A tiny 24x32 image of a user's own, as `jaxdc complete` reads it: (rgb.png, sparse.png in metres x 256
+    with 10 % of the pixels set, K.txt) in tmp_path/mine."""
+    height, width = 24, 32
+    rng = np.random.default_rng(0)
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    paths = [str(folder / name) for name in ("rgb.png", "sparse.png", "K.txt")]
+    cv2.imwrite(paths[0], rng.integers(0, 256, (height, width, 3), dtype=np.uint8))
+    sparse = np.where(rng.random((height, width)) < 0.1, rng.uniform(1, 4, (height, width)) * 256, 0)
+    cv2.imwrite(paths[1], sparse.astype(np.uint16))
+    np.savetxt(paths[2], [[30.0, 0, width / 2], [0, 30.0, height / 2], [0, 0, 1]])
+    return tuple(paths)

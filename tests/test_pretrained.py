@@ -9,7 +9,6 @@ import os
 import subprocess
 import sys
 
-import cv2
 import numpy as np
 import pytest
 
@@ -95,20 +94,8 @@ def test_the_shipped_model_beats_linear_interpolation_on_rooms_it_never_saw(ship
     assert not beats(shifted, linear), (shifted, linear)
 
 
-def write_user_image(folder, height=24, width=32):
-    """A tiny image of the user's own: rgb.png, sparse.png (metres x 256), K.txt; returns their paths."""
-    rng = np.random.default_rng(0)
-    os.makedirs(folder, exist_ok=True)
-    paths = [os.path.join(folder, name) for name in ("rgb.png", "sparse.png", "K.txt")]
-    cv2.imwrite(paths[0], rng.integers(0, 256, (height, width, 3), dtype=np.uint8))
-    sparse = np.where(rng.random((height, width)) < 0.1, rng.uniform(1, 4, (height, width)) * 256, 0)
-    cv2.imwrite(paths[1], sparse.astype(np.uint16))
-    np.savetxt(paths[2], [[30.0, 0, width / 2], [0, 30.0, height / 2], [0, 0, 1]])
-    return paths
-
-
-def test_complete_without_checkpoint_uses_the_shipped_model_and_says_so(tmp_path, capsys, shipped):
-    rgb, sparse, K = write_user_image(tmp_path / "mine")
+def test_complete_without_checkpoint_uses_the_shipped_model_and_says_so(tmp_path, capsys, shipped, user_image):
+    rgb, sparse, K = user_image
     inputs = ["complete", "--rgb", rgb, "--sparse", sparse, "--K", K]
     assert main(inputs + ["--out", str(tmp_path / "default")]) == 0
     assert f"no --checkpoint given: using the shipped model {SHIPPED_MODEL}" in capsys.readouterr().err

@@ -84,6 +84,8 @@ def save_model_file(path: str | os.PathLike, model: nnx.Module, config: Config, 
 
 def _read(path: str) -> tuple[dict, dict[str, np.ndarray]]:
     """(metadata, {variable name: array}) of a model file; InputDataError naming it if it cannot be read."""
+    if not os.path.isfile(path):
+        raise InputDataError(path, "model file not found")
     try:
         with np.load(path, allow_pickle=False) as npz:
             arrays = {name: npz[name] for name in npz.files}

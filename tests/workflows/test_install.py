@@ -1,4 +1,5 @@
-"""A regular `pip install .` (not editable) works from any folder: the configs ship inside the package.
+"""A regular `pip install .` (not editable) works from any folder: the configs and the pretrained model ship
+inside the package.
 
 The installed demo itself runs in test_demo.py (its shared fixture); these are the cheap checks around it.
 """
@@ -25,3 +26,20 @@ def test_without_the_shipped_configs_the_demo_stops_with_a_config_error(installe
     result = stripped.run("demo", "--smoke", cwd=run)
     assert result.returncode == 2
     assert "synthetic: config file not found" in result.stderr
+
+
+def test_the_installed_wheel_completes_an_image_with_the_shipped_model(installed_jaxdc, tmp_path, user_image):
+    rgb, sparse, K = user_image
+    inputs = ("complete", "--rgb", rgb, "--sparse", sparse, "--K", K, "--out", "out")
+    result = installed_jaxdc.run(*inputs, cwd=tmp_path)  # no --checkpoint
+    assert result.returncode == 0, result.stderr[-2000:]
+    shipped = installed_jaxdc.site / "jaxdc" / "pretrained" / "synthetic.npz"
+    assert f"using the shipped model {shipped}" in result.stderr
+    assert (tmp_path / "out" / "depth.png").is_file() and "out/cloud.ply" in result.stdout.splitlines()
+    # Negative control: an install without the model file stops with one line naming it.
+    site = tmp_path / "site"
+    shutil.copytree(installed_jaxdc.site, site, ignore=shutil.ignore_patterns("*.npz"))
+    result = type(installed_jaxdc)(site).run(*inputs[:-1], "out2", cwd=tmp_path)
+    assert result.returncode == 1 and not (tmp_path / "out2").exists()
+    assert result.stderr.strip() == f"jaxdc complete: bad input: {site / 'jaxdc' / 'pretrained' / 'synthetic.npz'}: " \
+                                    "model file not found"
