@@ -11,7 +11,7 @@ Rows of every table: the classical baselines (nearest, linear, morphological, an
 interpolation the network is fed when `model.scaffold` is on), then for each checkpoint its D0 (the encoder-decoder's depth before propagation) and its final prediction.
 Output: `<out>/results.json` (every number, plus the tables as records) and `<out>/tables.md`:
 one comparison table (paper Table 1/2) per sparsity; with several checkpoints an ablation table
-(Table 3/4) per sparsity; with several sparsities a sparsity table (Table 5/6). With `eval.diagnostics`
+(Table 3/4) per sparsity (unless `ablation` is off); with several sparsities a sparsity table (Table 5/6). With `eval.diagnostics`
 (default on) also each network's propagation diagnostics per sparsity (`jaxdc.model.diagnostics`: per
 step the mean depth change, self weight and attention entropy), one more pass over the batches.
 """
@@ -169,7 +169,8 @@ def diagnose_batches(batches: Iterable[dict[str, np.ndarray]], networks: list[Ne
 
 def evaluate_networks(networks: list[Network], data: str, protocol: str | None = None,
                       sparsity: tuple[int, ...] | None = None, split: str | None = None,
-                      dataset: str | None = None, variant: str | None = None) -> dict[str, Any]:
+                      dataset: str | None = None, variant: str | None = None,
+                      ablation: bool = True) -> dict[str, Any]:
     """Evaluates networks and baselines on `data` at each sparsity; returns the results record.
 
     dataset: the kind of the data ("synthetic", "void", "nyu", "tum"), read with its reader whatever the networks
@@ -178,7 +179,9 @@ def evaluate_networks(networks: list[Network], data: str, protocol: str | None =
     dataset kind's own (`KIND_PROTOCOLS`). sparsity and split default to the first network's
     `config.eval`; a VOID root that is not a void_<N> density folder is evaluated on its own sparse
     points unless a sparsity is given. variant (VOID layout only): evaluate the lists of that sparse
-    variant instead of a number of points. The record (JSON-ready) holds the settings, one entry per
+    variant instead of a number of points. ablation: whether several networks also get the ablation
+    tables (off where they are not variants of one recipe, e.g. the demo's trained and shipped models).
+    The record (JSON-ready) holds the settings, one entry per
     (sparsity, method) with its metrics and image count, and the tables.
     """
     if not networks:
@@ -234,7 +237,7 @@ def evaluate_networks(networks: list[Network], data: str, protocol: str | None =
         "sparsities": list(sparsities), "edge_band": dataclasses.asdict(band),
         "networks": [{"label": n.label, "checkpoint": n.checkpoint, "flags": n.flags(),
                       "config": config_to_dict(n.config)} for n in networks],
-        "results": entries, "diagnostics": diagnosed,
+        "results": entries, "diagnostics": diagnosed, "ablation": ablation,
     }
     record["tables"] = [t.to_dict() for t in build_tables(record)]
     return record
@@ -255,7 +258,7 @@ def build_tables(record: dict[str, Any], dataset: str | None = None) -> list[Tab
     for points in sparsities:
         rows = [e for e in entries if e["sparsity"] == points]
         tables.append(comparison_table(rows, protocol, num_images, points, dataset))
-    if len(record["networks"]) > 1:
+    if len(record["networks"]) > 1 and record.get("ablation", True):
         for points in sparsities:
             rows = [dict(e, **(e["flags"] or {})) for e in entries
                     if e["sparsity"] == points and e["kind"] != "d0"]

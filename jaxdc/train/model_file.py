@@ -168,6 +168,6 @@ def export_checkpoint(checkpoint: str | os.PathLike, out: str | os.PathLike, ove
 
 
 def describe(provenance: dict) -> str:
-    """One line for messages: '<config> config, seed S, N steps (date)'."""
+    """A phrase for messages: '<config> config, seed S, N steps, exported <date>'."""
     return (f"{provenance.get('config')} config, seed {provenance.get('seed')}, {provenance.get('steps')} steps"
-            + (f" ({provenance['date']})" if provenance.get("date") else ""))
+            + (f", exported {provenance['date']}" if provenance.get("date") else ""))

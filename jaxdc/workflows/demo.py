@@ -7,8 +7,9 @@ Stages (each timed; all outputs under `out`):
    with its QC summary (success rate, failure reasons, errors against the renderer's exact poses);
 3. train the full model from `configs/synthetic.py` (self-supervised: sparse, photometric and
    smoothness terms; no ground truth) -> `out/run` (metrics.jsonl, checkpoints, config.json);
-4. evaluate it, its initial depth D0 and the classical baselines on the held-out test scenes ->
-   `out/eval` (results.json, tables.md);
+4. evaluate it, its initial depth D0, the shipped model (`jaxdc.pretrained`, as it is: rows
+   "Ours (shipped model)") and the classical baselines on the held-out test scenes -> `out/eval`
+   (results.json, tables.md);
 5. `out/REPORT.md`: settings, timings, the pose QC, the tables, whether the model beats nearest and
    linear interpolation on RMSE, and the figures (qualitative grid, training curves).
 
@@ -29,6 +30,8 @@ from jaxdc.config import Config, apply_overrides, load_config
 from jaxdc.eval.baselines import BASELINE_LABELS
 from jaxdc.eval.evaluate import D0_SUFFIX, Network, build_tables, evaluate_networks, write_results
 from jaxdc.eval.tables import tables_markdown
+from jaxdc.pretrained import SHIPPED_LABEL, SHIPPED_MODEL
+from jaxdc.train.model_file import describe, load_model_file
 from jaxdc.workflows.evaluate_checkpoints import load_networks
 
 
@@ -67,17 +70,18 @@ def demo_config(out: str, plan: DemoPlan) -> Config:
                                     f"train.workdir={os.path.join(out, 'run')}"])
 
 
-def _rmse_verdict(record: dict) -> tuple[bool, str]:
-    """Whether the model beats nearest and linear interpolation on RMSE at every sparsity, as text."""
+def _rmse_verdict(record: dict, label: str = MODEL_LABEL) -> tuple[bool, str]:
+    """Whether the network of row `label` beats nearest and linear interpolation on RMSE at every sparsity,
+    as text."""
     lines, ok = [], True
     for points in record["sparsities"]:
         rmse = {e["method"]: e["metrics"]["rmse"] for e in record["results"] if e["sparsity"] == points}
-        ours = rmse[MODEL_LABEL]
+        ours = rmse[label]
         for name in ("nearest", "linear"):
             other = rmse[BASELINE_LABELS[name]]
             beats = ours < other
             ok &= beats
-            lines.append(f"- {points} points: {MODEL_LABEL} RMSE {ours:.4f} vs {BASELINE_LABELS[name]} "
+            lines.append(f"- {points} points: {label} RMSE {ours:.4f} vs {BASELINE_LABELS[name]} "
                          f"{other:.4f}: {'better' if beats else 'NOT better'}")
     return ok, "\n".join(lines)
 
@@ -149,8 +153,8 @@ def run_demo(out: str = "demo", smoke: bool = False) -> str:
     done("train")
 
     stage("evaluate")
-    networks = load_networks([config.train.workdir])
-    record = evaluate_networks(networks, config.data.root)
+    networks = load_networks([config.train.workdir, SHIPPED_MODEL])
+    record = evaluate_networks(networks, config.data.root, ablation=False)
     write_results(record, os.path.join(out, "eval"), heading="Demo evaluation")
     done("evaluate")
 
@@ -159,8 +163,10 @@ def run_demo(out: str = "demo", smoke: bool = False) -> str:
     done("figures")
 
     beats, verdict = _rmse_verdict(record)
+    shipped_verdict = _rmse_verdict(record, SHIPPED_LABEL)[1]
     cpu = time.process_time() - cpu_start
-    report = _report(config, plan, record, pose_summary, verdict, beats, figures, timings, cpu, smoke, out)
+    report = _report(config, plan, record, pose_summary, verdict, beats, shipped_verdict, figures, timings, cpu,
+                     smoke, out)
     path = os.path.join(out, "REPORT.md")
     with open(path, "w") as f:
         f.write(report)
@@ -170,8 +176,18 @@ def run_demo(out: str = "demo", smoke: bool = False) -> str:
     return path
 
 
+def _shipped_note() -> str:
+    """What the shipped model's rows are, from its file's provenance."""
+    provenance = load_model_file(SHIPPED_MODEL)[2]
+    made = f" by `{provenance['training_command']}`" if provenance.get("training_command") else ""
+    return (f"`{SHIPPED_LABEL}` is the model the package ships (`jaxdc/pretrained/synthetic.npz`: "
+            f"{describe(provenance)}), evaluated as it is, not trained here. It was trained{made} on the data of "
+            "the full demo (`jaxdc demo` without `--smoke`): on its training rooms, so its test rooms are held out "
+            "from the shipped model as from the model trained here.")
+
+
 def _report(config: Config, plan: DemoPlan, record: dict, pose_summary: str, verdict: str, beats: bool,
-            figures: list[str], timings: dict, cpu: float, smoke: bool, out: str) -> str:
+            shipped_verdict: str, figures: list[str], timings: dict, cpu: float, smoke: bool, out: str) -> str:
     num_test = max(e["num_images"] for e in record["results"])
     total = sum(timings.values())
     lines = [
@@ -206,6 +222,10 @@ def _report(config: Config, plan: DemoPlan, record: dict, pose_summary: str, ver
         verdict,
         "",
         f"`{MODEL_LABEL}{D0_SUFFIX}` is the encoder-decoder's depth before propagation.",
+        "",
+        _shipped_note() + " On RMSE:",
+        "",
+        shipped_verdict,
         "",
         tables_markdown(build_tables(record)),
     ]

@@ -84,6 +84,8 @@ def test_tables_of_a_record():
     assert [keys[0] for keys, _ in tables[2].rows] == ["Nearest fill", "a", "b"]  # no D0 rows in ablations
     assert tables[2].rows[1][0][1:] == ("✓", "", "✓")
     assert len(tables[4].rows) == 8 and "3 test images" in tables[0].caption
+    # Networks that are not variants of one recipe (the demo's trained and shipped models): no ablation tables.
+    assert [t.kind for t in build_tables(dict(record, ablation=False))] == ["comparison", "comparison", "sparsity"]
 
 
 def test_diagnostics_are_averaged_over_the_scored_images_only(monkeypatch):
