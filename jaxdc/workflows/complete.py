@@ -1,4 +1,5 @@
-"""`jaxdc complete`: dense depth for one image, or a folder of them, from a trained checkpoint.
+"""`jaxdc complete`: dense depth for one image, or a folder of them, from a trained network (a checkpoint or a
+model file; the command's default is the shipped model, `jaxdc.pretrained`).
 
 Inputs: an 8-bit RGB PNG/JPEG, a 16-bit sparse depth PNG of the same size (metres x 256, 0 = no
 value; the VOID/KITTI format), a 3x3 intrinsics text file. Outputs in the `--out` folder:
