@@ -257,7 +257,7 @@ def load_model(path: str | os.PathLike) -> tuple[nnx.Module, Config]:
 
     path: a `.npz` model file (`jaxdc.train.model_file`), or what `load_checkpoint` takes.
     """
-    if os.path.isfile(path):
+    if os.path.isfile(path) or os.fspath(path).endswith(".npz"):  # a missing FILE.npz: "model file not found"
         # Deferred: the model-file module builds on this one's digest and loader.
         from jaxdc.train.model_file import load_model_file
         model, config, _ = load_model_file(path)

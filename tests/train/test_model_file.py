@@ -49,6 +49,8 @@ def test_a_loaded_model_predicts_bitwise_what_the_saved_one_did(saved):
     # `load_model`, behind every --checkpoint, takes the file too.
     via_load_model, _ = load_model(str(path))
     np.testing.assert_array_equal(predictions(via_load_model)[1], predictions(model)[1])
+    with pytest.raises(InputDataError, match="gone.npz: model file not found"):
+        load_model(str(path.parent / "gone.npz"))
     # Control: another network's predictions differ, so bitwise equality above is not vacuous.
     other = build_model(dataclasses.replace(config, seed=1))
     assert np.abs(predictions(other)[1] - predictions(model)[1]).max() > 1e-3
