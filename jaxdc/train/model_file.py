@@ -41,7 +41,7 @@ META_KEY = "__meta__"
 
 def _variable_name(path) -> str:
     """'params/encoder_decoder/depth_head/kernel/value' for a pytree path of the model item."""
-    return "/".join(str(getattr(key, "key", getattr(key, "name", getattr(key, "idx", key)))) for key in path)
+    return jax.tree_util.keystr(path, simple=True, separator="/")
 
 
 def _named_leaves(tree) -> list[tuple[str, object]]:
@@ -138,13 +138,19 @@ def load_model_file(path: str | os.PathLike) -> tuple[nnx.Module, Config, dict]:
 
 
 def git_commit() -> str | None:
-    """The commit of the source tree this jaxdc runs from (None when it is not a git checkout)."""
+    """The commit of the source tree this jaxdc runs from; None when it is not a git checkout of jaxdc (an
+    install in site-packages, even one inside some other repository)."""
+    package = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     try:
-        result = subprocess.run(["git", "rev-parse", "HEAD"], cwd=os.path.dirname(os.path.abspath(__file__)),
-                                capture_output=True, text=True, timeout=10)
+        result = subprocess.run(["git", "rev-parse", "--show-toplevel", "HEAD"], cwd=package, capture_output=True,
+                                text=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
         return None
-    return result.stdout.strip() if result.returncode == 0 else None
+    lines = result.stdout.split()
+    if result.returncode != 0 or len(lines) != 2 or os.path.join(os.path.realpath(lines[0]), "jaxdc") != \
+            os.path.realpath(package):
+        return None
+    return lines[1]
 
 
 def export_checkpoint(checkpoint: str | os.PathLike, out: str | os.PathLike, overwrite: bool = False,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import subprocess
 
 import jax
 import numpy as np
@@ -110,6 +111,9 @@ def test_export_writes_the_newest_good_step_or_a_named_one_as_a_model_file(runs,
     assert provenance["steps"] == 4 and provenance["seed"] == 0 and provenance["checkpoint"] == workdir
     assert provenance["command"].startswith("jaxdc ") and provenance["training_command"] == "jaxdc train ..."
     assert provenance["date"].endswith("+00:00")
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=os.path.dirname(os.path.dirname(os.path.dirname(
+        os.path.abspath(__file__)))), capture_output=True, text=True)
+    assert provenance["git_commit"] == (head.stdout.strip() if head.returncode == 0 else None)
     latest, _ = load_model(workdir)
     assert state_digest(split_model(model)[1]) == state_digest(split_model(latest)[1])
     # A named step; its network differs from the newest (the control that the digests above can differ).

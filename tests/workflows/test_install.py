@@ -16,6 +16,12 @@ def test_the_install_is_what_runs_and_it_resolves_the_shipped_configs(installed_
     assert config == str(installed_jaxdc.site / "jaxdc" / "configs" / "synthetic.py")
 
 
+def test_an_installed_jaxdc_records_no_git_commit_in_the_model_files_it_exports(installed_jaxdc, tmp_path):
+    # The install lies outside any checkout of jaxdc; from the source tree (test_loop.py) it is the HEAD commit.
+    result = installed_jaxdc.python("from jaxdc.train.model_file import git_commit; print(git_commit())", cwd=tmp_path)
+    assert result.returncode == 0 and result.stdout.strip() == "None", result.stderr
+
+
 def test_without_the_shipped_configs_the_demo_stops_with_a_config_error(installed_jaxdc, tmp_path):
     # Negative control: the same install less jaxdc/configs/ fails, so the check above is not vacuous.
     site = tmp_path / "site"
