@@ -64,12 +64,12 @@ def _check_output_folder(path: str, flag: str) -> None:
         raise ConfigError(f"{flag} {path}: is a file, not a folder (choose a folder to write into)")
 
 
-def _check_output_file(path: str | None, flag: str) -> None:
+def _check_output_file(path: str | None, flag: str, example: str = "poses_train.npz") -> None:
     """ConfigError (exit 2) if `path`, to be written as a file, is an existing folder."""
     from jaxdc.errors import ConfigError
     if path is not None and os.path.isdir(path):
         raise ConfigError(f"{flag} {path}: is a folder, not a file (name the file to write, e.g. {flag} "
-                          f"{os.path.join(path, 'poses_train.npz')})")
+                          f"{os.path.join(path, example)})")
 
 
 # --- subcommands -------------------------------------------------------------------------------------
@@ -153,7 +153,8 @@ def _train_parser(sub) -> None:
     _add_config_args(p)
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in the workdir")
     p.add_argument("--init", metavar="CHECKPOINT", default=None,
-                   help="fine-tune: start from this checkpoint's network (fresh optimiser, step 0); the same as "
+                   help="fine-tune: start from this checkpoint's or .npz model file's network (fresh optimiser, "
+                        "step 0; e.g. the shipped model, `python -m jaxdc.pretrained`); the same as "
                         "--set train.init_checkpoint=CHECKPOINT")
     _add_allow_config_change(p)
     p.set_defaults(run=_run_train)
@@ -177,8 +178,9 @@ def _run_train(args) -> int:
 
 def _eval_parser(sub) -> None:
     p = sub.add_parser("eval", help="evaluate checkpoints and baselines; write JSON + Markdown tables")
-    p.add_argument("--checkpoint", action="append", default=[], required=True,
-                   help="checkpoint folder (repeat for an ablation table)")
+    p.add_argument("--checkpoint", action="append", default=[],
+                   help="train workdir, checkpoints/<step> folder or .npz model file (repeat for an ablation "
+                        "table); default: the shipped model")
     p.add_argument("--data", required=True, help="dataset root")
     p.add_argument("--dataset", choices=("synthetic", "void", "nyu", "tum"), default=None,
                    help="the kind of data at --data, read with its reader (default: detected from the files)")
@@ -197,6 +199,9 @@ def _eval_parser(sub) -> None:
 def _run_eval(args) -> int:
     _check_output_folder(args.out, "--out")
     from jaxdc.workflows.evaluate_checkpoints import run_eval_command
+    if not args.checkpoint:
+        from jaxdc.pretrained import default_checkpoint
+        args.checkpoint = [default_checkpoint("eval")]
     return run_eval_command(checkpoints=args.checkpoint, data=args.data, protocol=args.protocol,
                             sparsity=args.sparsity, split=args.split, out=args.out, dataset=args.dataset,
                             variant=args.variant)
@@ -225,7 +230,8 @@ def _complete_parser(sub) -> None:
                                                    "of images, a folder of <stem>.png")
     p.add_argument("--K", dest="intrinsics", required=True,
                    help="3x3 intrinsics text file (for every image), or a folder of <stem>.txt")
-    p.add_argument("--checkpoint", required=True, help="checkpoint folder")
+    p.add_argument("--checkpoint", default=None,
+                   help="train workdir, checkpoints/<step> folder or .npz model file (default: the shipped model)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--overwrite", action="store_true", help="replace output files that exist (default: refuse)")
     p.set_defaults(run=_run_complete)
@@ -234,8 +240,34 @@ def _complete_parser(sub) -> None:
 def _run_complete(args) -> int:
     _check_output_folder(args.out, "--out")  # before the network runs
     from jaxdc.workflows.complete import complete_command
+    if args.checkpoint is None:
+        from jaxdc.pretrained import default_checkpoint
+        args.checkpoint = default_checkpoint("complete")
     return complete_command(rgb=args.rgb, sparse=args.sparse, intrinsics=args.intrinsics,
                             checkpoint=args.checkpoint, out=args.out, overwrite=args.overwrite)
+
+
+def _export_parser(sub) -> None:
+    p = sub.add_parser("export", help="a training checkpoint's network -> one .npz model file (for --checkpoint, --init)")
+    p.add_argument("--checkpoint", required=True,
+                   help="train workdir (its newest good step) or one checkpoints/<step> folder")
+    p.add_argument("--out", required=True, help="model file to write, FILE.npz")
+    p.add_argument("--overwrite", action="store_true", help="replace FILE if it exists (default: refuse)")
+    p.add_argument("--training-command", default=None, metavar="TEXT",
+                   help="the command that trained the checkpoint, recorded in the file's provenance")
+    p.set_defaults(run=_run_export)
+
+
+def _run_export(args) -> int:
+    from jaxdc.errors import ConfigError
+    _check_output_file(args.out, "--out", example="model.npz")
+    if not args.out.endswith(".npz"):
+        raise ConfigError(f"--out {args.out}: a model file is named FILE.npz")
+    from jaxdc.train.model_file import describe, export_checkpoint
+    path, provenance = export_checkpoint(args.checkpoint, args.out, overwrite=args.overwrite,
+                                         training_command=args.training_command)
+    print(f"model file written: {path} ({describe(provenance)})")
+    return 0
 
 
 def _bench_parser(sub) -> None:
@@ -273,7 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for add in (_synth_parser, _poses_parser, _train_parser, _eval_parser, _ablate_parser,
-                _complete_parser, _bench_parser, _demo_parser):
+                _complete_parser, _export_parser, _bench_parser, _demo_parser):
         add(sub)
     return parser
 
