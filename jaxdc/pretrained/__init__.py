@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import os
 import sys
+from typing import TYPE_CHECKING
 
-from flax import nnx
+if TYPE_CHECKING:
+    from flax import nnx
 
-from jaxdc.config import Config
-from jaxdc.train.model_file import describe, load_model_file
+    from jaxdc.config import Config
 
 SHIPPED_MODEL = os.path.join(os.path.dirname(os.path.abspath(__file__)), "synthetic.npz")
 SHIPPED_LABEL = "Ours (shipped model)"  # its row label in evaluation tables
@@ -22,11 +23,14 @@ SHIPPED_LABEL = "Ours (shipped model)"  # its row label in evaluation tables
 
 def load_shipped_model() -> tuple[nnx.Module, Config, dict]:
     """(network in eval mode, its Config, its provenance) of the shipped model file."""
+    # Imported here, not at the top: `python -m jaxdc.pretrained` only prints the path, without loading jax.
+    from jaxdc.train.model_file import load_model_file
     return load_model_file(SHIPPED_MODEL)
 
 
 def default_checkpoint(command: str) -> str:
     """The shipped model's path, for a command run without `--checkpoint`; says so on stderr."""
+    from jaxdc.train.model_file import describe
     _, _, provenance = load_shipped_model()  # also checks the file before the command's work starts
     print(f"jaxdc {command}: no --checkpoint given: using the shipped model {SHIPPED_MODEL} "
           f"({describe(provenance)})", file=sys.stderr)
