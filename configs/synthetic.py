@@ -1,15 +1,17 @@
 """Default experiment: the embedded synthetic dataset, small enough to train on 2 CPU cores in minutes.
 
 Run: `jaxdc demo` trains this config for 300 steps (`train.num_steps=300`) on 30 rendered rooms of 8
-frames at 96x128 and evaluates it on the last 5 rooms: about 5 min in all on an idle 2-core CPU (24 min
-on one shared with other jobs), and Ours RMSE 0.1346 m against 0.1536 m for linear interpolation
+frames at 96x128 and evaluates it on the last 5 rooms: about 5 min in all on an idle 2-core CPU (13 min
+on one loaded with other jobs), and Ours RMSE 0.1335 m against 0.1536 m for linear interpolation
 (results/demo/REPORT.md; docs/evaluation.md, "Results on the synthetic data").
 As written (1200 steps), `jaxdc synth --out data/synthetic ...`, `jaxdc poses --data data/synthetic`,
-`jaxdc train --config configs/synthetic.py`: about 18 min of training on an idle 2-core CPU (estimated
-from the demo's 0.9 s per step). Its length was chosen on validation rooms, not the test rooms: on the
+`jaxdc train --config configs/synthetic.py`: about 13 min of training on an idle 2-core CPU (0.65 s per
+step). Its length was chosen on validation rooms, not the test rooms: on the
 demo's data, 1200 steps gave Ours 0.872x linear RMSE and an MAE below linear's and the scaffold's, 300
-steps 0.937x, 2400 steps no better (0.874x) (results/validation_study/README.md); its test result is not
-yet measured.
+steps 0.937x, 2400 steps no better (0.874x) (results/validation_study/README.md). On the demo's test rooms,
+measured once: Ours RMSE 0.1261 m, 0.821x linear interpolation's, MAE 0.0408 m against linear's 0.0481 and
+the scaffold's 0.0446; propagation 1.7 % better than D0 (results/synthetic_recipe/summary.md). That run is
+the shipped model, jaxdc/pretrained/synthetic.npz.
 
 Deviations from the paper's settings (configs/nyu.py), all for a short CPU run, each measured on the
 demo's data (6 scenes x 20 frames at 96x128, 150 steps; docs/evaluation.md, "Results on the synthetic
