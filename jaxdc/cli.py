@@ -77,9 +77,10 @@ def _check_output_file(path: str | None, flag: str, example: str = "poses_train.
 def _synth_parser(sub) -> None:
     p = sub.add_parser("synth", help="render the procedural synthetic RGB-D dataset (VOID or NYU HDF5 layout)")
     p.add_argument("--out", required=True, help="output folder (the dataset root)")
-    p.add_argument("--format", choices=("void", "nyu"), default="void",
+    p.add_argument("--format", choices=("void", "nyu", "tum"), default="void",
                    help="void: PNGs and list files (default); nyu: <out>/{train,val}/<scene>/<NNNNN>.h5 at 480x640, "
-                        "read by the NYU reader (val/ = its test split)")
+                        "read by the NYU reader (val/ = its test split); tum: <out>/{train,test}/<scene>/ TUM RGB-D "
+                        "sequences (rgb.txt, depth.txt, groundtruth.txt, K.txt)")
     p.add_argument("--style", choices=("rooms", "furnished"), default="rooms",
                    help="rooms: a room with boxes (default); furnished: furniture made of parts, supersampled "
                         "colour, a Kinect-like sensor for the sparse points, hand-held camera (void format only)")
@@ -108,6 +109,13 @@ def _run_synth(args) -> int:
         root = write_nyu_dataset(args.out, scenes=args.scenes, frames=args.frames, seed=args.seed,
                                  test_scenes=args.test_scenes)
         print(f"synthetic dataset (NYU HDF5 layout) written to {root}")
+        return 0
+    if args.format == "tum":
+        from jaxdc.data.synth import write_tum_dataset
+        root = write_tum_dataset(args.out, scenes=args.scenes, frames=args.frames, height=args.height or 240,
+                                 width=args.width or 320, seed=args.seed, test_scenes=args.test_scenes,
+                                 style=args.style)
+        print(f"synthetic dataset (TUM RGB-D sequences) written to {root}")
         return 0
     from jaxdc.data.synth import render_dataset
     root = render_dataset(args.out, scenes=args.scenes, frames=args.frames, height=args.height or 240,

@@ -197,3 +197,27 @@ def test_bad_image_files_are_refused_naming_the_file(tmp_path):
         dataset.load_rgb(0)
     with pytest.raises(InputDataError, match="no TUM sequence found"):
         TumDataset(tmp_path / "seq" / "rgb", "train")
+
+
+@pytest.mark.parametrize("style", ["rooms", "furnished"])
+def test_synthetic_scenes_written_as_tum_sequences_read_back(tmp_path, style):
+    """`jaxdc synth --format tum`: train/ and test/ sequences that TumDataset reads frame for frame, with the
+    rendered K and poses and, as depth, the sensor's (furnished: noisy, with holes) or else the true depth,
+    at the format's 1/5000 m steps. Control: the furnished files do not hold the true depth."""
+    from jaxdc.data.synth import render_sequence, scene_seed, write_tum_dataset
+    root = write_tum_dataset(tmp_path / "tum", scenes=2, frames=3, height=24, width=32, seed=5, test_scenes=1,
+                             style=style)
+    for split, scene in (("train", 0), ("test", 1)):
+        dataset = TumDataset(root, split, num_sparse=10)
+        sequence = render_sequence(scene_seed(5, scene), 3, 24, 32, style=style)
+        depth = sequence.depth if sequence.sensor_depth is None else sequence.sensor_depth
+        assert len(dataset) == 3 and dataset.frame_key(0).startswith(f"scene_{scene:03d}/")
+        for i in range(3):
+            frame = dataset.load(i)
+            np.testing.assert_allclose(frame["gt"][..., 0], np.round(depth[i] * 5000) / 5000, atol=1e-6)
+            np.testing.assert_allclose(frame["K"], sequence.K, atol=1e-6)
+            np.testing.assert_allclose(frame["cam_to_world"], sequence.cam_to_world[i], atol=1e-6)
+        if style == "furnished":
+            assert np.abs(frame["gt"][..., 0] - sequence.depth[2]).max() > 1e-3
+    with pytest.raises(InputDataError, match="exists already"):
+        write_tum_dataset(tmp_path / "tum", scenes=2, frames=3, height=24, width=32, seed=5, test_scenes=1)
