@@ -1,22 +1,16 @@
 """benchmarks/bench_propagation.py's plan: the shipped configs first, the GraphCSPN row only when asked for."""
 
-import importlib.util
 import json
 import os
 import re
 import shlex
 
 import pytest
-
-SCRIPT = os.path.join(os.path.dirname(__file__), "..", "..", "benchmarks", "bench_propagation.py")
-
+from benchmark_scripts import BENCHMARKS, load_benchmark_script
 
 @pytest.fixture(scope="module")
 def script():
-    spec = importlib.util.spec_from_file_location("bench_propagation_script", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark_script("bench_propagation.py")
 
 
 def _rows(point):
@@ -70,7 +64,7 @@ def test_counts_only_writes_both_forms_of_every_point(script, tmp_path):
 def test_gpu_script_passes_options_the_script_knows_within_5_minutes(script):
     """benchmarks/gpu.sh cannot run here (no GPU): its bench_propagation calls must at least parse, cover the
     nyu config, and its stage limits add up to at most 5 minutes."""
-    with open(os.path.join(os.path.dirname(SCRIPT), "gpu.sh")) as f:
+    with open(os.path.join(BENCHMARKS, "gpu.sh")) as f:
         text = f.read().replace("\\\n", " ")
     common = shlex.split(re.search(r"COMMON=\((.*?)\)", text).group(1))
     calls = [shlex.split(line.split(">")[0].replace('"${COMMON[@]}"', " ".join(common)).replace('"$OUT"', "out"))

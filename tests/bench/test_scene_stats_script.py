@@ -1,23 +1,16 @@
 """benchmarks/scene_stats.py on tiny renderings: every statistic present and sane, the contrast's controls."""
 
-import importlib.util
 import json
-import os
 
 import numpy as np
 import pytest
+from benchmark_scripts import load_benchmark_script
 
 from jaxdc.data import synth
 
-SCRIPT = os.path.join(os.path.dirname(__file__), "..", "..", "benchmarks", "scene_stats.py")
-
-
 @pytest.fixture(scope="module")
 def script():
-    spec = importlib.util.spec_from_file_location("scene_stats_script", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark_script("scene_stats.py")
 
 
 def test_quick_run_writes_both_styles(script, tmp_path):
