@@ -8,6 +8,7 @@ import shlex
 import pytest
 from benchmark_scripts import BENCHMARKS, load_benchmark_script
 
+
 @pytest.fixture(scope="module")
 def script():
     return load_benchmark_script("bench_propagation.py")

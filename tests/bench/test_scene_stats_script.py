@@ -8,6 +8,7 @@ from benchmark_scripts import load_benchmark_script
 
 from jaxdc.data import synth
 
+
 @pytest.fixture(scope="module")
 def script():
     return load_benchmark_script("scene_stats.py")
