@@ -83,7 +83,7 @@ def _synth_parser(sub) -> None:
                         "sequences (rgb.txt, depth.txt, groundtruth.txt, K.txt)")
     p.add_argument("--style", choices=("rooms", "furnished"), default="rooms",
                    help="rooms: a room with boxes (default); furnished: furniture made of parts, supersampled "
-                        "colour, a Kinect-like sensor for the sparse points, hand-held camera (void format only)")
+                        "colour, a Kinect-like sensor for the sparse points, hand-held camera")
     p.add_argument("--scenes", type=_positive_int, default=2, help="number of scenes / sequences")
     p.add_argument("--frames", type=_positive_int, default=30, help="frames per scene")
     p.add_argument("--height", type=_positive_int, default=None, help="image height in pixels (void: default 240)")
@@ -101,13 +101,11 @@ def _run_synth(args) -> int:
         from jaxdc.config import ConfigError
         from jaxdc.data.nyu import RAW_SHAPE
         from jaxdc.data.synth import write_nyu_dataset
-        if args.style != "rooms":
-            raise ConfigError(f"--format nyu writes the rooms style only; got --style {args.style}")
         if (args.height, args.width) not in ((None, None), RAW_SHAPE):
             raise ConfigError(f"--format nyu writes {RAW_SHAPE[0]}x{RAW_SHAPE[1]} frames (the release's size); "
                               f"got --height {args.height} --width {args.width}")
         root = write_nyu_dataset(args.out, scenes=args.scenes, frames=args.frames, seed=args.seed,
-                                 test_scenes=args.test_scenes)
+                                 test_scenes=args.test_scenes, style=args.style)
         print(f"synthetic dataset (NYU HDF5 layout) written to {root}")
         return 0
     if args.format == "tum":

@@ -5,12 +5,15 @@ from __future__ import annotations
 import os
 
 import cv2
+import h5py
 import numpy as np
 import pytest
 
 from jaxdc.cli import main
 from jaxdc.data import synth
 from jaxdc.data.synth import furnished, sensor
+from jaxdc.data.nyu import RAW_SHAPE, raw_intrinsics
+from jaxdc.data.synth import render_sequence, scene_seed
 from jaxdc.data.synth.furniture import Item
 from jaxdc.data.synth.primitives import BOX, Part
 from jaxdc.data.synth.scene import Texture
@@ -159,6 +162,16 @@ def test_cli_style_choice(tmp_path):
     assert main(["synth", "--out", str(tmp_path / "f"), "--style", "furnished", "--scenes", "1", "--frames", "1",
                  "--height", "16", "--width", "24"]) == 0
     assert (tmp_path / "f" / "data" / "scene_000" / "image" / "000000.png").exists()
-    with pytest.raises(SystemExit) as exit_info:
-        main(["synth", "--out", str(tmp_path / "x"), "--style", "furnished", "--format", "nyu"])
-    assert exit_info.value.code == 2 and not (tmp_path / "x").exists()
+
+
+def test_nyu_layout_holds_the_furnished_render(tmp_path):
+    # One 480 x 640 frame (~3-6 s to render): the file holds the furnished scene's true depth and colour, bit for
+    # bit (a writer that ignored the style would store the rooms scene of that seed instead and fail).
+    assert main(["synth", "--out", str(tmp_path / "n"), "--style", "furnished", "--format", "nyu", "--scenes", "1",
+                 "--frames", "1", "--test-scenes", "0", "--seed", "3"]) == 0
+    with h5py.File(tmp_path / "n" / "train" / "scene_000" / "00000.h5", "r") as f:
+        rgb, depth = f["rgb"][()], f["depth"][()]
+    seq = render_sequence(scene_seed(3, 0), 1, *RAW_SHAPE, K=raw_intrinsics(), style="furnished")
+    np.testing.assert_array_equal(depth, seq.depth[0])
+    np.testing.assert_array_equal(rgb.transpose(1, 2, 0), np.clip(np.round(seq.rgb[0] * 255), 0, 255).astype(np.uint8))
+

@@ -30,10 +30,12 @@ from jaxdc.errors import InputDataError
 
 
 def write_nyu_dataset(out: str | os.PathLike, scenes: int, frames: int, seed: int,
-                      test_scenes: int | None = None) -> str:
-    """Renders `scenes` scenes of `frames` frames at 480 x 640 and writes them in the layout above.
+                      test_scenes: int | None = None, style: str = "rooms") -> str:
+    """Renders `scenes` scenes of `frames` frames of `style` at 480 x 640 and writes them in the layout above.
 
-    Scene k is `render_sequence(scene_seed(seed, k), ...)`, as in `jaxdc.data.synth.render_dataset`; the last
+    Scene k is `render_sequence(scene_seed(seed, k), ..., style=style)`, as in `render_dataset`; `depth` is the
+    true depth in every style (the release's depth is complete: the reader draws its sparse points from it, so a
+    sensor model's holes and noise do not apply). The last
     `test_scenes` (default `default_test_scenes(scenes)`) go to val/. Refuses (InputDataError) to overwrite an
     existing .h5 file. Returns the root as a str.
     """
@@ -46,7 +48,7 @@ def write_nyu_dataset(out: str | os.PathLike, scenes: int, frames: int, seed: in
         existing = next((p for p in paths if os.path.exists(p)), None)
         if existing is not None:
             raise InputDataError(existing, "exists already: choose another output folder")
-        sequence = render_sequence(scene_seed(seed, scene), frames, *RAW_SHAPE, K=K)
+        sequence = render_sequence(scene_seed(seed, scene), frames, *RAW_SHAPE, K=K, style=style)
         os.makedirs(folder, exist_ok=True)
         for k, path in enumerate(paths):
             rgb = np.clip(np.round(sequence.rgb[k] * 255.0), 0, 255).astype(np.uint8)
