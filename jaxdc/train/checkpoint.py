@@ -283,7 +283,11 @@ def load_checkpoint(checkpoint_dir: str | os.PathLike) -> tuple[nnx.Module, Conf
         for candidate in steps:
             try:
                 model, config = _load_verified(manager, candidate)
-            except Exception as error:  # noqa: BLE001 - any failure to read a step makes it damaged
+            except ConfigError as error:  # the files read, but their config is another jaxdc version's
+                raise InputDataError(os.path.join(directory, str(candidate)),
+                                     f"written by another jaxdc version, not damaged: its config cannot be used "
+                                     f"by this one ({error}); read it with the version that wrote it") from None
+            except Exception as error:  # noqa: BLE001 - any other failure to read a step makes it damaged
                 problems.append(f"step {candidate}: {_reason(error)}")
                 print(f"{directory}: checkpoint step {candidate} is damaged ({_reason(error)})", file=sys.stderr)
                 continue

@@ -6,14 +6,16 @@
 # Each is evaluated ONCE on the demo's 5 held-out test rooms (the reported numbers) and on the validation rooms
 # (seed 1's held-out rooms, where choices are made). The full run is the model the package ships
 # (jaxdc/pretrained/synthetic.npz, exported from WORK/runs/full by `jaxdc export`).
-#   bash results/synthetic_recipe/run.sh [WORK]     (default WORK = runs/synthetic_recipe)
+#   bash results/synthetic_recipe/run.sh [WORK] [STYLE]   (default WORK = runs/synthetic_recipe, STYLE = rooms)
+# STYLE is `jaxdc synth --style`: results/furnished_recipe/run.sh runs this same recipe on furnished scenes.
 # Run time on 2 idle cores: about 15 min per run (3 runs), a minute per evaluation.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 work="${1:-runs/synthetic_recipe}"
+style="${2:-rooms}"
 mkdir -p "$work" && cd "$work"
-[ -d data ] || jaxdc synth --out data --scenes 30 --frames 8 --height 96 --width 128 --seed 0 --test-scenes 5
-[ -d val ] || jaxdc synth --out val --scenes 10 --frames 8 --height 96 --width 128 --seed 1 --test-scenes 5
+[ -d data ] || jaxdc synth --style "$style" --out data --scenes 30 --frames 8 --height 96 --width 128 --seed 0 --test-scenes 5
+[ -d val ] || jaxdc synth --style "$style" --out val --scenes 10 --frames 8 --height 96 --width 128 --seed 1 --test-scenes 5
 [ -f data/poses_train.npz ] || jaxdc poses --data data --split train --workers 2
 run() {  # name, overrides...
   local name=$1; shift

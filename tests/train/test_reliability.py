@@ -162,6 +162,23 @@ def test_load_model_skips_a_damaged_latest_step_and_refuses_it_when_asked_for(fi
         load_model(workdir)
 
 
+def test_a_checkpoint_of_another_jaxdc_version_is_named_so_not_called_damaged(finished_run, tmp_path, capsys):
+    # What a newer jaxdc's run looks like to this one: a config field this version does not know.
+    workdir = copy_run(finished_run, tmp_path)
+    path = next(p for p in glob.glob(os.path.join(workdir, "checkpoints", "4", "config", "**"), recursive=True)
+                if os.path.isfile(p) and not p.endswith("_METADATA"))
+    with open(path) as f:
+        values = json.load(f)
+    values["loss"]["a_field_from_the_future"] = 1.0
+    with open(path, "w") as f:
+        json.dump(values, f)
+    with pytest.raises(InputDataError, match=r"checkpoints/4: written by another jaxdc version, not damaged: .*"
+                                             r"unknown fields \['a_field_from_the_future'\]"):
+        load_model(workdir)
+    assert "damaged (" not in capsys.readouterr().err  # not reported as damage, and not skipped for step 2
+    load_model(os.path.join(workdir, "checkpoints", "2"))  # control: the untouched step still reads
+
+
 def jax_leaves(model):
     import jax
     return jax.tree.leaves(jax.device_get(vars_of(model)))
