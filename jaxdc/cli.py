@@ -186,7 +186,7 @@ def _eval_parser(sub) -> None:
     p = sub.add_parser("eval", help="evaluate checkpoints and baselines; write JSON + Markdown tables")
     p.add_argument("--checkpoint", action="append", default=[],
                    help="train workdir, checkpoints/<step> folder or .npz model file (repeat for an ablation "
-                        "table); default: the shipped model")
+                        "table); default: the shipped furnished model (`python -m jaxdc.pretrained rooms`: the other)")
     p.add_argument("--data", required=True, help="dataset root")
     p.add_argument("--dataset", choices=("synthetic", "void", "nyu", "tum"), default=None,
                    help="the kind of data at --data, read with its reader (default: detected from the files)")
@@ -237,7 +237,8 @@ def _complete_parser(sub) -> None:
     p.add_argument("--K", dest="intrinsics", required=True,
                    help="3x3 intrinsics text file (for every image), or a folder of <stem>.txt")
     p.add_argument("--checkpoint", default=None,
-                   help="train workdir, checkpoints/<step> folder or .npz model file (default: the shipped model)")
+                   help="train workdir, checkpoints/<step> folder or .npz model file (default: the shipped furnished "
+                        "model; `python -m jaxdc.pretrained rooms` prints the other's path)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--overwrite", action="store_true", help="replace output files that exist (default: refuse)")
     p.set_defaults(run=_run_complete)

@@ -1,6 +1,7 @@
-"""The shipped model: a small checksummed file that says how it was made, better than linear interpolation on
-rooms it never saw (at its training size and at one no stride divides), and the default of `complete` and
-`eval`. Nothing here knows its numbers or digest: they are read from the file."""
+"""The shipped models: small checksummed files that say how they were made, each better than linear
+interpolation on scenes of its style it never saw (at its training size and at one no stride divides), and
+the furnished one the default of `complete` and `eval`. Nothing here knows their numbers or digests: they are
+read from the files."""
 
 from __future__ import annotations
 
@@ -18,14 +19,15 @@ from jaxdc.data.sparse import sample_uniform
 from jaxdc.data.synth import render_dataset, render_sequence, scene_seed
 from jaxdc.eval.baselines import linear_fill
 from jaxdc.eval.evaluate import make_forward
-from jaxdc.pretrained import SHIPPED_LABEL, SHIPPED_MODEL, load_shipped_model
+from jaxdc.pretrained import DEFAULT_SHIPPED, SHIPPED_MODEL, SHIPPED_MODELS, load_shipped_model, shipped_label
 from jaxdc.train.model_file import save_model_file
 from jaxdc.train.state import build_model
 
 MAX_BYTES = 20 * 2**20
-# Rooms of a dataset seed the model did not train on (it trained on seed 0's; the validation study used
-# seed 1's): 3 rooms x 2 frames, 500 uniform sparse points each.
-UNSEEN_SEED, ROOMS, FRAMES, POINTS = 7, 3, 2, 500
+# Scenes of a dataset seed the models did not train on (they trained on seed 0's; the validation studies used
+# seed 1's): 4 scenes x 2 frames, 500 uniform sparse points each (furnished: from the sensor's depth, as the
+# style's datasets draw them; the error is against the true depth).
+UNSEEN_SEED, SCENES, FRAMES, POINTS = 7, 4, 2, 500
 
 
 @pytest.fixture(scope="module")
@@ -33,27 +35,42 @@ def shipped():
     return load_shipped_model()
 
 
-def test_the_shipped_model_is_small_checksummed_and_says_how_it_was_made(shipped):
-    assert os.path.getsize(SHIPPED_MODEL) <= MAX_BYTES
-    model, config, provenance = shipped  # loading verified the file's checksum
+def test_the_default_is_the_furnished_model():
+    assert DEFAULT_SHIPPED == "furnished" and SHIPPED_MODEL == SHIPPED_MODELS["furnished"]
+    assert set(SHIPPED_MODELS) == {"furnished", "rooms"}
+
+
+@pytest.mark.parametrize("name", sorted(SHIPPED_MODELS))
+def test_a_shipped_model_is_small_checksummed_and_says_how_it_was_made(name):
+    assert os.path.getsize(SHIPPED_MODELS[name]) <= MAX_BYTES
+    model, config, provenance = load_shipped_model(name)  # loading verified the file's checksum
     assert {"command", "training_command", "config", "seed", "steps", "date"} <= set(provenance)
     assert provenance["config"] == config.name == "synthetic" and provenance["steps"] > 0
+    assert (f"--style {name}" in provenance["training_command"]) == (name == "furnished")  # rooms: the default style
     # Its network is configs/synthetic.py's, so `jaxdc train --init` with that config fine-tunes it.
     assert config.model == load_config("synthetic").model
-    printed = subprocess.run([sys.executable, "-m", "jaxdc.pretrained"], capture_output=True, text=True, timeout=120,
-                             env=dict(os.environ, PYTHONPATH=os.getcwd()))
-    assert printed.stdout.strip() == SHIPPED_MODEL, printed.stderr
+    argv = [sys.executable, "-m", "jaxdc.pretrained"] + ([] if name == DEFAULT_SHIPPED else [name])
+    printed = subprocess.run(argv, capture_output=True, text=True, timeout=120, env=dict(os.environ, PYTHONPATH=os.getcwd()))
+    assert printed.stdout.strip() == SHIPPED_MODELS[name], printed.stderr
 
 
-def unseen_images(height: int, width: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
-    """(rgb, sparse, K, gt) of every frame of the unseen rooms at this size."""
+def test_an_unknown_shipped_name_is_one_line_naming_the_shipped_ones():
+    printed = subprocess.run([sys.executable, "-m", "jaxdc.pretrained", "kitchen"], capture_output=True, text=True,
+                             timeout=120, env=dict(os.environ, PYTHONPATH=os.getcwd()))
+    assert printed.returncode == 1 and printed.stdout == ""
+    assert printed.stderr.strip() == "python -m jaxdc.pretrained: no shipped model 'kitchen'; shipped: furnished, rooms"
+
+
+def unseen_images(style: str, height: int, width: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """(rgb, sparse, K, gt) of every frame of the unseen scenes of `style` at this size."""
     images = []
-    for room in range(ROOMS):
-        sequence = render_sequence(scene_seed(UNSEEN_SEED, room), FRAMES, height, width)
-        rng = np.random.default_rng(room)
+    for scene in range(SCENES):
+        sequence = render_sequence(scene_seed(UNSEEN_SEED, scene), FRAMES, height, width, style=style)
+        rng = np.random.default_rng(scene)
         for k in range(FRAMES):
-            gt = sequence.depth[k]
-            images.append((sequence.rgb[k], sample_uniform(gt, POINTS, rng), sequence.K.astype(np.float32), gt))
+            measured = sequence.depth[k] if sequence.sensor_depth is None else sequence.sensor_depth[k]
+            images.append((sequence.rgb[k], sample_uniform(measured, POINTS, rng), sequence.K.astype(np.float32),
+                           sequence.depth[k]))
     return images
 
 
@@ -76,10 +93,11 @@ def beats(errors, baseline) -> bool:
     return errors[0] < baseline[0] and errors[1] < baseline[1]
 
 
+@pytest.mark.parametrize("name", sorted(SHIPPED_MODELS))
 @pytest.mark.parametrize("height, width", [(96, 128), (97, 131)], ids=["training size", "no stride divides"])
-def test_the_shipped_model_beats_linear_interpolation_on_rooms_it_never_saw(shipped, height, width):
-    model, config, _ = shipped
-    images = unseen_images(height, width)
+def test_a_shipped_model_beats_linear_interpolation_on_scenes_of_its_style_it_never_saw(name, height, width):
+    model, config, _ = load_shipped_model(name)
+    images = unseen_images(name, height, width)
     linear = mean_errors(lambda rgb, sparse, K: linear_fill(sparse), images)
     ours = mean_errors(network_fill(model), images)
     assert beats(ours, linear), (ours, linear)
@@ -114,6 +132,6 @@ def test_eval_without_checkpoint_evaluates_the_shipped_model(tmp_path, capsys):
     assert main(["eval", "--data", str(root), "--out", str(tmp_path / "eval")]) == 0
     assert "using the shipped model" in capsys.readouterr().err
     record = json.loads((tmp_path / "eval" / "results.json").read_text())
-    assert [n["label"] for n in record["networks"]] == [SHIPPED_LABEL]
+    assert [n["label"] for n in record["networks"]] == [shipped_label("furnished")]
     assert record["networks"][0]["checkpoint"] == SHIPPED_MODEL
-    assert {e["method"] for e in record["results"] if e["kind"] == "network"} == {SHIPPED_LABEL}
+    assert {e["method"] for e in record["results"] if e["kind"] == "network"} == {shipped_label("furnished")}

@@ -275,7 +275,7 @@ class Propagation(nnx.Module):
             return tuple(a.reshape(index.shape[:-1] + a.shape[-1:]) for a in (x_new, d_new))
 
         rows = (index, valid, positions, scale, depth, x)
-        blocks = _row_blocks(*depth.shape[:3], self.block_pixels)
+        blocks = row_blocks(*depth.shape[:3], self.block_pixels)
         if blocks == 1:
             return block(rows)
         split = lambda a: jnp.swapaxes(a.reshape(a.shape[:1] + (blocks, -1) + a.shape[2:]), 0, 1)  # noqa: E731
@@ -299,7 +299,7 @@ def _matmul(x: jax.Array, w: jax.Array) -> jax.Array:
     return _on_rows(lambda rows: rows @ w, x)
 
 
-def _row_blocks(batch: int, height: int, width: int, max_pixels: int) -> int:
+def row_blocks(batch: int, height: int, width: int, max_pixels: int) -> int:
     """How many blocks of whole rows (each holding those rows of all `batch` images): the fewest of equal static
     size (rows dividing height) with at most max_pixels pixels each, or one row per block when a row has more."""
     rows = max((r for r in range(1, height + 1) if height % r == 0 and batch * r * width <= max_pixels), default=1)

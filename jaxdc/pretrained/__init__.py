@@ -1,9 +1,14 @@
-"""The network shipped with the package, `synthetic.npz`: what `jaxdc complete` and `jaxdc eval` use without
-`--checkpoint`, and a start for `jaxdc train --init`.
+"""The networks shipped with the package: what `jaxdc complete` and `jaxdc eval` use without `--checkpoint`,
+and starts for `jaxdc train --init`.
 
-It is a model file (`jaxdc.train.model_file`: the variables, the Config, a checksum and the provenance:
-the commands that trained and exported it). What it saw, how accurate it is and its limits:
-docs/pretrained.md.
+    furnished.npz   trained on the `furnished` scenes (furniture, clutter, a Kinect-like sensor's noisy sparse
+                    points, hand-held camera): the default, the closer of the two to real indoor frames
+    rooms.npz       trained on the `rooms` scenes (large planes, exact sparse points): the demo's data
+
+Both are `configs/synthetic.py` trained for 1200 steps, seed 0, on 25 scenes x 8 frames at 96x128 of their
+style (results/furnished_recipe, results/synthetic_recipe). Each is a model file (`jaxdc.train.model_file`:
+the variables, the Config, a checksum and the provenance: the commands that trained and exported it). What
+they saw, how accurate they are and their limits: docs/pretrained.md.
 """
 
 from __future__ import annotations
@@ -17,19 +22,39 @@ if TYPE_CHECKING:
 
     from jaxdc.config import Config
 
-SHIPPED_MODEL = os.path.join(os.path.dirname(os.path.abspath(__file__)), "synthetic.npz")
-SHIPPED_LABEL = "Ours (shipped model)"  # its row label in evaluation tables
+_HERE = os.path.dirname(os.path.abspath(__file__))
+SHIPPED_MODELS = {name: os.path.join(_HERE, f"{name}.npz") for name in ("furnished", "rooms")}
+DEFAULT_SHIPPED = "furnished"  # chosen on validation scenes of the furnished style (docs/pretrained.md)
+SHIPPED_MODEL = SHIPPED_MODELS[DEFAULT_SHIPPED]
 
 
-def load_shipped_model() -> tuple[nnx.Module, Config, dict]:
-    """(network in eval mode, its Config, its provenance) of the shipped model file."""
-    # Imported here, not at the top: `python -m jaxdc.pretrained` only prints the path, without loading jax.
+def shipped_label(name: str) -> str:
+    """The row label of shipped model `name` in evaluation tables."""
+    return f"Ours (shipped {name} model)"
+
+
+def shipped_name(path: str | os.PathLike) -> str | None:
+    """The name of the shipped model at `path`, None for any other path."""
+    absolute = os.path.abspath(path)
+    return next((name for name, shipped in SHIPPED_MODELS.items() if shipped == absolute), None)
+
+
+def shipped_model_path(name: str) -> str:
+    """The file of shipped model `name`; ValueError naming the shipped ones for any other name."""
+    if name not in SHIPPED_MODELS:
+        raise ValueError(f"no shipped model {name!r}; shipped: {', '.join(SHIPPED_MODELS)}")
+    return SHIPPED_MODELS[name]
+
+
+def load_shipped_model(name: str = DEFAULT_SHIPPED) -> tuple[nnx.Module, Config, dict]:
+    """(network in eval mode, its Config, its provenance) of a shipped model file."""
+    # Imported here, not at the top: `python -m jaxdc.pretrained` only prints a path, without loading jax.
     from jaxdc.train.model_file import load_model_file
-    return load_model_file(SHIPPED_MODEL)
+    return load_model_file(shipped_model_path(name))
 
 
 def default_checkpoint(command: str) -> str:
-    """The shipped model's path, for a command run without `--checkpoint`; says so on stderr."""
+    """The default shipped model's path, for a command run without `--checkpoint`; says so on stderr."""
     from jaxdc.train.model_file import describe
     _, _, provenance = load_shipped_model()  # also checks the file before the command's work starts
     print(f"jaxdc {command}: no --checkpoint given: using the shipped model {SHIPPED_MODEL} "

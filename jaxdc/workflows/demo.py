@@ -7,8 +7,8 @@ Stages (each timed; all outputs under `out`):
    with its QC summary (success rate, failure reasons, errors against the renderer's exact poses);
 3. train the full model from `configs/synthetic.py` (self-supervised: sparse, photometric and
    smoothness terms; no ground truth) -> `out/run` (metrics.jsonl, checkpoints, config.json);
-4. evaluate it, its initial depth D0, the shipped model (`jaxdc.pretrained`, as it is: rows
-   "Ours (shipped model)") and the classical baselines on the held-out test scenes -> `out/eval`
+4. evaluate it, its initial depth D0, the shipped rooms model (`jaxdc.pretrained`, as it is: rows
+   "Ours (shipped rooms model)", trained on this data's style) and the classical baselines on the held-out test scenes -> `out/eval`
    (results.json, tables.md);
 5. `out/REPORT.md`: settings, timings, the pose QC, the tables, whether the model beats nearest and
    linear interpolation on RMSE, and the figures (qualitative grid, training curves).
@@ -30,9 +30,11 @@ from jaxdc.config import Config, apply_overrides, load_config
 from jaxdc.eval.baselines import BASELINE_LABELS
 from jaxdc.eval.evaluate import D0_SUFFIX, Network, build_tables, evaluate_networks, write_results
 from jaxdc.eval.tables import tables_markdown
-from jaxdc.pretrained import SHIPPED_LABEL, SHIPPED_MODEL
+from jaxdc.pretrained import shipped_label, shipped_model_path
 from jaxdc.train.model_file import describe, load_model_file
 from jaxdc.workflows.evaluate_checkpoints import load_networks
+
+DEMO_SHIPPED = "rooms"  # the shipped model shown beside the demo's own: trained on the same style of scenes
 
 
 @dataclasses.dataclass(frozen=True)
@@ -153,7 +155,7 @@ def run_demo(out: str = "demo", smoke: bool = False) -> str:
     done("train")
 
     stage("evaluate")
-    networks = load_networks([config.train.workdir, SHIPPED_MODEL])
+    networks = load_networks([config.train.workdir, shipped_model_path(DEMO_SHIPPED)])
     record = evaluate_networks(networks, config.data.root, ablation=False)
     write_results(record, os.path.join(out, "eval"), heading="Demo evaluation")
     done("evaluate")
@@ -163,7 +165,7 @@ def run_demo(out: str = "demo", smoke: bool = False) -> str:
     done("figures")
 
     beats, verdict = _rmse_verdict(record)
-    shipped_verdict = _rmse_verdict(record, SHIPPED_LABEL)[1]
+    shipped_verdict = _rmse_verdict(record, shipped_label(DEMO_SHIPPED))[1]
     cpu = time.process_time() - cpu_start
     report = _report(config, plan, record, pose_summary, verdict, beats, shipped_verdict, figures, timings, cpu,
                      smoke, out)
@@ -178,9 +180,9 @@ def run_demo(out: str = "demo", smoke: bool = False) -> str:
 
 def _shipped_note() -> str:
     """What the shipped model's rows are, from its file's provenance."""
-    provenance = load_model_file(SHIPPED_MODEL)[2]
+    provenance = load_model_file(shipped_model_path(DEMO_SHIPPED))[2]
     made = f" by `{provenance['training_command']}`" if provenance.get("training_command") else ""
-    return (f"`{SHIPPED_LABEL}` is the model the package ships (`jaxdc/pretrained/synthetic.npz`: "
+    return (f"`{shipped_label(DEMO_SHIPPED)}` is a model the package ships (`jaxdc/pretrained/{DEMO_SHIPPED}.npz`: "
             f"{describe(provenance)}), evaluated as it is, not trained here. It was trained{made} on the data of "
             "the full demo (`jaxdc demo` without `--smoke`): on its training rooms, so its test rooms are held out "
             "from the shipped model as from the model trained here.")

@@ -11,21 +11,21 @@ import os
 
 from jaxdc.config import Config
 from jaxdc.eval.evaluate import Network, evaluate_networks, network_label, write_results
-from jaxdc.pretrained import SHIPPED_LABEL, SHIPPED_MODEL
+from jaxdc.pretrained import shipped_label, shipped_name
 
 
 def _labels(paths: list[str], configs: list[Config]) -> list[str]:
-    """Row labels: SHIPPED_LABEL for the shipped model; of the others, "Ours" for one checkpoint, else the
+    """Row labels: `shipped_label` for a shipped model; of the others, "Ours" for one checkpoint, else the
     config names, or the folder names if those repeat."""
-    shipped = [os.path.abspath(p) == SHIPPED_MODEL for p in paths]
-    others = [(p, c) for p, c, is_shipped in zip(paths, configs, shipped) if not is_shipped]
+    shipped = [shipped_name(p) for p in paths]
+    others = [(p, c) for p, c, name in zip(paths, configs, shipped) if name is None]
     names = [c.name for _, c in others]
     if len(others) == 1:
         names = ["Ours"]
     elif len(set(names)) != len(names):
         names = [os.path.basename(os.path.normpath(p)) for p, _ in others]
     named = iter(names)
-    return [SHIPPED_LABEL if is_shipped else next(named) for is_shipped in shipped]
+    return [next(named) if name is None else shipped_label(name) for name in shipped]
 
 
 def load_networks(checkpoints: list[str]) -> list[Network]:

@@ -5,7 +5,7 @@
 # with attention off (uniform weights) and with 3-D perception off (2-D window neighbours, image-offset edges).
 # Each is evaluated ONCE on the demo's 5 held-out test rooms (the reported numbers) and on the validation rooms
 # (seed 1's held-out rooms, where choices are made). The full run is the model the package ships
-# (jaxdc/pretrained/synthetic.npz, exported from WORK/runs/full by `jaxdc export`).
+# (jaxdc/pretrained/rooms.npz, exported from WORK/runs/full by `jaxdc export`).
 #   bash results/synthetic_recipe/run.sh [WORK] [STYLE]   (default WORK = runs/synthetic_recipe, STYLE = rooms)
 # STYLE is `jaxdc synth --style`: results/furnished_recipe/run.sh runs this same recipe on furnished scenes.
 # Run time on 2 idle cores: about 15 min per run (3 runs), a minute per evaluation.

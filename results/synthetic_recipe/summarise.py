@@ -3,7 +3,8 @@
 Usage: python summarise.py WORK_DIR   (WORK_DIR/evals/{test,val}/<run>/results.json for every run of run.sh)
 Writes the learning targets read on the test rooms (the full run), and per split the component table: each run's
 Ours and D0 rows overall, in the edge band and in the rest, the propagation's gain over D0, and the attention
-diagnostics of its first and last step.
+diagnostics of its first and last step; and, where WORK_DIR/evals/cross/<name>/results.json exist (a model on
+another style's scenes, results/furnished_recipe/run.sh), one row per such evaluation against linear interpolation.
 """
 
 from __future__ import annotations
@@ -75,6 +76,26 @@ def component_table(runs: dict) -> list[str]:
     return lines
 
 
+def cross_table(work: str) -> list[str]:
+    """One row per evals/cross/<name>: the network's MAE and RMSE against linear interpolation's."""
+    folder = os.path.join(work, "evals", "cross")
+    names = sorted(os.listdir(folder)) if os.path.isdir(folder) else []
+    if not names:
+        return []
+    lines = ["## Across styles: a model on the other style's scenes", "",
+             "| evaluation | images | network | MAE | RMSE | linear MAE | linear RMSE | RMSE / linear |",
+             "| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: |"]
+    for name in names:
+        with open(os.path.join(folder, name, "results.json")) as f:
+            record = json.load(f)
+        rows = {e["method"]: e for e in record["results"]}
+        network = next(m for m in rows if m.startswith("Ours") and "D0" not in m)
+        o, linear = rows[network]["metrics"], rows[LINEAR]["metrics"]
+        lines.append(f"| {name} | {rows[network]['num_images']} | {network} | {_f(o['mae'])} | {_f(o['rmse'])} | "
+                     f"{_f(linear['mae'])} | {_f(linear['rmse'])} | {o['rmse'] / linear['rmse']:.3f} |")
+    return lines + [""]
+
+
 def main(work: str) -> None:
     summary = {}
     for split in ("test", "val"):
@@ -90,6 +111,7 @@ def main(work: str) -> None:
         if split in summary:
             images = next(iter(summary[split].values()))["num_images"]
             lines += [f"## Components, {title}: {images} images", ""] + component_table(summary[split]) + [""]
+    lines += cross_table(work)
     with open(os.path.join(work, "summary.md"), "w") as f:
         f.write("\n".join(lines))
     with open(os.path.join(work, "summary.json"), "w") as f:

@@ -12,7 +12,7 @@ from flax import nnx
 
 from jaxdc.geometry import backproject, gather_neighbours, topk_neighbours_2d, topk_neighbours_3d
 from jaxdc.model.config import ModelConfig
-from jaxdc.model.propagation import Propagation, _row_blocks
+from jaxdc.model.propagation import Propagation, row_blocks
 
 H, W, C = 12, 14, 6
 BASE = ModelConfig(guidance_channels=C, mlp_hidden=8, propagation_steps=4, num_neighbours=5, window_radius=2)
@@ -119,9 +119,9 @@ def test_remat_and_row_blocks_give_same_values_and_gradients():
 
 
 def test_row_blocks_are_the_fewest_equal_blocks_within_the_pixel_budget():
-    assert _row_blocks(1, 228, 304, 4096) == 19  # 12 rows, 3648 pixels (19 rows would be 5776)
-    assert _row_blocks(1, 480, 640, 4096) == 80  # 6 rows
-    assert _row_blocks(4, 96, 128, 4096) == 12  # 8 rows of 4 images
-    assert _row_blocks(2, 12, 14, 2 * 12 * 14) == 1
-    assert _row_blocks(1, 13, 14, 12 * 14) == 13  # a prime height: one row per block
-    assert _row_blocks(1, 6, 5000, 4096) == 6  # a row alone exceeds the budget
+    assert row_blocks(1, 228, 304, 4096) == 19  # 12 rows, 3648 pixels (19 rows would be 5776)
+    assert row_blocks(1, 480, 640, 4096) == 80  # 6 rows
+    assert row_blocks(4, 96, 128, 4096) == 12  # 8 rows of 4 images
+    assert row_blocks(2, 12, 14, 2 * 12 * 14) == 1
+    assert row_blocks(1, 13, 14, 12 * 14) == 13  # a prime height: one row per block
+    assert row_blocks(1, 6, 5000, 4096) == 6  # a row alone exceeds the budget

@@ -22,7 +22,7 @@ from jaxdc.workflows.complete import complete_command, complete_depth
 
 ROWS = ("| Nearest fill |", "| Linear interpolation |", "| Morphological fill (Ku et al.) |",
         "| Scaffold (the network's input interpolation) |", "| Ours D0 (no propagation) |", "| Ours |",
-        "| Ours (shipped model) D0 (no propagation) |", "| Ours (shipped model) |")
+        "| Ours (shipped rooms model) D0 (no propagation) |", "| Ours (shipped rooms model) |")
 
 
 @pytest.fixture(scope="module")
@@ -52,9 +52,9 @@ def test_report_has_the_tables_pose_qc_and_figures(demo):
         assert entry["num_images"] == 6  # the held-out scene's 6 frames
         assert all(math.isfinite(v) for v in entry["metrics"].values()), entry
     # The shipped model's rows: the installed package's file, evaluated beside the model the demo trained.
-    (shipped,) = [n for n in record["networks"] if n["label"] == "Ours (shipped model)"]
-    assert shipped["checkpoint"].endswith("jaxdc/pretrained/synthetic.npz")
-    assert "is the model the package ships" in text and "- 200 points: Ours (shipped model) RMSE" in text
+    (shipped,) = [n for n in record["networks"] if n["label"] == "Ours (shipped rooms model)"]
+    assert shipped["checkpoint"].endswith("jaxdc/pretrained/rooms.npz")
+    assert "is a model the package ships" in text and "- 200 points: Ours (shipped rooms model) RMSE" in text
 
 
 def test_eval_command_reproduces_the_demo_numbers(demo, tmp_path):
@@ -64,7 +64,7 @@ def test_eval_command_reproduces_the_demo_numbers(demo, tmp_path):
     again = json.loads((tmp_path / "results.json").read_text())["results"]
     first = json.loads((out / "eval" / "results.json").read_text())["results"]
     # Fixed sparse maps and a deterministic network: identical numbers, not merely close ones.
-    first = [e for e in first if not e["method"].startswith("Ours (shipped model)")]
+    first = [e for e in first if not e["method"].startswith("Ours (shipped rooms model)")]
     assert [(e["method"], e["metrics"]) for e in again] == [(e["method"], e["metrics"]) for e in first]
     tables = (tmp_path / "tables.md").read_text()
     assert tables.count("| Ours |") == 1 and "| Edge MAE [m] |" in tables

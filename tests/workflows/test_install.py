@@ -39,7 +39,7 @@ def test_the_installed_wheel_completes_an_image_with_the_shipped_model(installed
     inputs = ("complete", "--rgb", rgb, "--sparse", sparse, "--K", K, "--out", "out")
     result = installed_jaxdc.run(*inputs, cwd=tmp_path)  # no --checkpoint
     assert result.returncode == 0, result.stderr[-2000:]
-    shipped = installed_jaxdc.site / "jaxdc" / "pretrained" / "synthetic.npz"
+    shipped = installed_jaxdc.site / "jaxdc" / "pretrained" / "furnished.npz"  # the default
     assert f"using the shipped model {shipped}" in result.stderr
     assert (tmp_path / "out" / "depth.png").is_file() and "out/cloud.ply" in result.stdout.splitlines()
     # Negative control: an install without the model file stops with one line naming it.
@@ -47,5 +47,5 @@ def test_the_installed_wheel_completes_an_image_with_the_shipped_model(installed
     shutil.copytree(installed_jaxdc.site, site, ignore=shutil.ignore_patterns("*.npz"))
     result = type(installed_jaxdc)(site).run(*inputs[:-1], "out2", cwd=tmp_path)
     assert result.returncode == 1 and not (tmp_path / "out2").exists()
-    assert result.stderr.strip() == f"jaxdc complete: bad input: {site / 'jaxdc' / 'pretrained' / 'synthetic.npz'}: " \
+    assert result.stderr.strip() == f"jaxdc complete: bad input: {site / 'jaxdc' / 'pretrained' / 'furnished.npz'}: " \
                                     "model file not found"
