@@ -2,7 +2,7 @@
 
 Run: `jaxdc demo` trains this config for 300 steps (`train.num_steps=300`) on 30 rendered rooms of 8
 frames at 96x128 and evaluates it on the last 5 rooms: about 5 min in all on an idle 2-core CPU (13 min
-on one loaded with other jobs), and Ours RMSE 0.1335 m against 0.1536 m for linear interpolation
+on one loaded with other jobs), and Ours RMSE 0.1341 m against 0.1536 m for linear interpolation
 (results/demo/REPORT.md; docs/evaluation.md, "Results on the synthetic data").
 As written (1200 steps), `jaxdc synth --out data/synthetic ...`, `jaxdc poses --data data/synthetic`,
 `jaxdc train --config configs/synthetic.py`: about 13 min of training on an idle 2-core CPU (0.65 s per
