@@ -22,6 +22,7 @@ import time
 from jaxdc.bench import measure, programs
 from jaxdc.bench.report import machine_markdown, save_results
 from jaxdc.bench.worker import pool_rounds, run_case_subprocess
+from jaxdc.model.config import ModelConfig
 from jaxdc.model.propagation import row_blocks
 
 
@@ -89,7 +90,6 @@ def render(data: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse(argv)
-    from jaxdc.model.config import ModelConfig
     started = time.time()
     data = {"machine": measure.machine_info(), "matmul_peak": measure.matmul_peak(), "rounds": args.rounds,
             "default_block_pixels": ModelConfig().propagation_block_pixels, "results": {}}
@@ -97,8 +97,9 @@ def main(argv: list[str] | None = None) -> int:
         data["results"][config] = measure_config(config, args.size, args.blocks, args.rounds,
                                                  repeats=2 if args.quick else 3)
     data.update(wall_s=time.time() - started, load_average_at_end=os.getloadavg())
-    paths = save_results(data, render(data), args.out, "block_size")
-    print(render(data))
+    markdown = render(data)
+    paths = save_results(data, markdown, args.out, "block_size")
+    print(markdown)
     print("written:", *paths, file=sys.stderr)
     return 0
 

@@ -8,7 +8,8 @@ Stages (each timed; all outputs under `out`):
 3. train the full model from `configs/synthetic.py` (self-supervised: sparse, photometric and
    smoothness terms; no ground truth) -> `out/run` (metrics.jsonl, checkpoints, config.json);
 4. evaluate it, its initial depth D0, the shipped rooms model (`jaxdc.pretrained`, as it is: rows
-   "Ours (shipped rooms model)", trained on this data's style) and the classical baselines on the held-out test scenes -> `out/eval`
+   "Ours (shipped rooms model)", trained on this data's style) and the classical baselines on the held-out
+   test scenes -> `out/eval`
    (results.json, tables.md);
 5. `out/REPORT.md`: settings, timings, the pose QC, the tables, whether the model beats nearest and
    linear interpolation on RMSE, and the figures (qualitative grid, training curves).
