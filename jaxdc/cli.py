@@ -199,6 +199,8 @@ def _eval_parser(sub) -> None:
                    help="split to evaluate (default: the checkpoint's eval.split, test); val = the last "
                         "data.val_scenes sequences of train, as the checkpoint was trained")
     p.add_argument("--out", default="eval", help="output folder for results.json and tables.md")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace results.json / tables.md if --out holds them (default: refuse)")
     p.set_defaults(run=_run_eval)
 
 
@@ -210,7 +212,7 @@ def _run_eval(args) -> int:
         args.checkpoint = [default_checkpoint("eval")]
     return run_eval_command(checkpoints=args.checkpoint, data=args.data, protocol=args.protocol,
                             sparsity=args.sparsity, split=args.split, out=args.out, dataset=args.dataset,
-                            variant=args.variant)
+                            variant=args.variant, overwrite=args.overwrite)
 
 
 def _ablate_parser(sub) -> None:

@@ -65,6 +65,20 @@ def test_an_output_folder_that_is_a_file_is_refused_before_any_work(tmp_path, ca
     assert target.read_text() == "a user's file\n"
 
 
+@pytest.mark.parametrize("earlier", ["results.json", "tables.md"])
+def test_eval_refuses_to_replace_an_earlier_evaluation_before_any_work(tmp_path, capsys, earlier):
+    out = tmp_path / "eval"
+    out.mkdir()
+    (out / earlier).write_text("an earlier evaluation\n")
+    argv = ["eval", "--checkpoint", str(tmp_path / "nowhere"), "--data", str(tmp_path), "--out", str(out)]
+    code, err = exit_code_and_err(argv, capsys)
+    assert f"{out / earlier}: exists already: choose another --out, or pass --overwrite" in err, err
+    assert (out / earlier).read_text() == "an earlier evaluation\n"
+    # Control: with --overwrite the guard lets the command go on, to the missing checkpoint.
+    code, err = exit_code_and_err(argv + ["--overwrite"], capsys)
+    assert "exists already" not in err and "nowhere" in err, err
+
+
 def test_complete_checks_its_output_folder_before_the_network_runs(tmp_path, capsys, monkeypatch):
     import cv2
 

@@ -294,12 +294,16 @@ def json_safe(value: Any) -> Any:
     return value
 
 
+def result_paths(out: str | os.PathLike) -> tuple[str, str]:
+    """The two files `write_results` writes into `out`: (results.json, tables.md)."""
+    return os.path.join(out, "results.json"), os.path.join(out, "tables.md")
+
+
 def write_results(record: dict[str, Any], out: str | os.PathLike, heading: str = "Evaluation") -> tuple[str, str]:
     """Writes `<out>/results.json` (non-finite values as null) and `<out>/tables.md` (tables, then the
     diagnostics); returns both paths."""
     os.makedirs(out, exist_ok=True)
-    json_path = os.path.join(out, "results.json")
-    md_path = os.path.join(out, "tables.md")
+    json_path, md_path = result_paths(out)
     with open(json_path, "w") as f:
         json.dump(json_safe(record), f, indent=2, sort_keys=True, allow_nan=False)
     with open(md_path, "w") as f:

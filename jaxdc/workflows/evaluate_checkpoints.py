@@ -10,7 +10,8 @@ from __future__ import annotations
 import os
 
 from jaxdc.config import Config
-from jaxdc.eval.evaluate import Network, evaluate_networks, network_label, write_results
+from jaxdc.errors import InputDataError
+from jaxdc.eval.evaluate import Network, evaluate_networks, network_label, result_paths, write_results
 from jaxdc.pretrained import shipped_label, shipped_name
 
 
@@ -40,11 +41,17 @@ def load_networks(checkpoints: list[str]) -> list[Network]:
 
 def run_eval_command(checkpoints: list[str], data: str, protocol: str | None = None,
                      sparsity: tuple[int, ...] | None = None, split: str | None = None, out: str = "eval",
-                     dataset: str | None = None, variant: str | None = None) -> int:
+                     dataset: str | None = None, variant: str | None = None, overwrite: bool = False) -> int:
     """The `jaxdc eval` command: evaluate, write results.json + tables.md, print the tables.
 
-    dataset: the data's kind (None = detected from `data`); variant: VOID-layout sparse lists to evaluate.
+    dataset: the data's kind (None = detected from `data`); variant: VOID-layout sparse lists to evaluate;
+    overwrite: replace results of an earlier evaluation in `out` (else an InputDataError naming the first
+    file, raised before any work).
     """
+    if not overwrite:
+        for path in result_paths(out):
+            if os.path.exists(path):
+                raise InputDataError(path, "exists already: choose another --out, or pass --overwrite")
     record = evaluate_networks(load_networks(checkpoints), data, protocol, sparsity, split, dataset=dataset,
                                variant=variant)
     json_path, md_path = write_results(record, out)

@@ -4,7 +4,7 @@
 # the last 5 scenes, 40 images, 500 uniform points), against every baseline; beside it its training curve,
 # from the committed metrics of its training run.
 #   bash results/pretrained/run.sh [WORK]     (default WORK = runs/pretrained)
-# Writes <name>/{results.json,tables.md,metrics.jsonl,training_curves.png} into $OUT, default this folder.
+# Writes (replaces) <name>/{results.json,tables.md,metrics.jsonl,training_curves.png} in $OUT, default this folder.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 work="${1:-runs/pretrained}"
@@ -14,7 +14,7 @@ for name in furnished rooms; do
   mkdir -p "$work/$name" "$out/$name"
   [ -d "$work/$name/data" ] || jaxdc synth --style "$name" --out "$work/$name/data" --scenes 30 --frames 8 \
       --height 96 --width 128 --seed 0 --test-scenes 5
-  jaxdc eval --checkpoint "$(python -m jaxdc.pretrained "$name")" --data "$work/$name/data" --split test \
+  jaxdc eval --checkpoint "$(python -m jaxdc.pretrained "$name")" --data "$work/$name/data" --split test --overwrite \
       --out "$out/$name"
   cp "${runs[$name]}/metrics.jsonl" "$out/$name/metrics.jsonl"
   python -c "import sys; from jaxdc.eval.figures import training_curves; training_curves(sys.argv[1], sys.argv[2])" \
