@@ -19,7 +19,8 @@ from jaxdc.data.sparse import sample_uniform
 from jaxdc.data.synth import render_dataset, render_sequence, scene_seed
 from jaxdc.eval.baselines import linear_fill
 from jaxdc.eval.evaluate import make_forward
-from jaxdc.pretrained import DEFAULT_SHIPPED, SHIPPED_MODEL, SHIPPED_MODELS, load_shipped_model, shipped_label
+from jaxdc.pretrained import DEFAULT_SHIPPED, SHIPPED_MODEL, SHIPPED_MODELS, load_shipped_model, recorded_path, \
+    shipped_label
 from jaxdc.train.model_file import save_model_file
 from jaxdc.train.state import build_model
 
@@ -133,5 +134,15 @@ def test_eval_without_checkpoint_evaluates_the_shipped_model(tmp_path, capsys):
     assert "using the shipped model" in capsys.readouterr().err
     record = json.loads((tmp_path / "eval" / "results.json").read_text())
     assert [n["label"] for n in record["networks"]] == [shipped_label("furnished")]
-    assert record["networks"][0]["checkpoint"] == SHIPPED_MODEL
+    # Recorded by its place in the package, not by this machine's install path.
+    assert record["networks"][0]["checkpoint"] == "jaxdc/pretrained/furnished.npz"
     assert {e["method"] for e in record["results"] if e["kind"] == "network"} == {shipped_label("furnished")}
+
+
+def test_results_record_a_shipped_model_by_its_place_in_the_package_and_other_paths_as_given(tmp_path):
+    for name, path in SHIPPED_MODELS.items():
+        assert recorded_path(path) == f"jaxdc/pretrained/{name}.npz"
+    # Control: a copy of a shipped file elsewhere is a user's file, recorded as given.
+    copy = tmp_path / "rooms.npz"
+    copy.write_bytes(open(SHIPPED_MODELS["rooms"], "rb").read())
+    assert recorded_path(copy) == str(copy) and recorded_path("runs/mine") == "runs/mine"

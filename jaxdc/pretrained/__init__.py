@@ -39,6 +39,13 @@ def shipped_name(path: str | os.PathLike) -> str | None:
     return next((name for name, shipped in SHIPPED_MODELS.items() if shipped == absolute), None)
 
 
+def recorded_path(path: str | os.PathLike) -> str:
+    """How results files record a checkpoint path: a shipped model by its place in the package,
+    `jaxdc/pretrained/<name>.npz` (the same on every machine), any other path as given."""
+    name = shipped_name(path)
+    return os.fspath(path) if name is None else f"jaxdc/pretrained/{name}.npz"
+
+
 def shipped_model_path(name: str) -> str:
     """The file of shipped model `name`; ValueError naming the shipped ones for any other name."""
     if name not in SHIPPED_MODELS:

@@ -12,7 +12,7 @@ import os
 from jaxdc.config import Config
 from jaxdc.errors import InputDataError
 from jaxdc.eval.evaluate import Network, evaluate_networks, network_label, result_paths, write_results
-from jaxdc.pretrained import shipped_label, shipped_name
+from jaxdc.pretrained import recorded_path, shipped_label, shipped_name
 
 
 def _labels(paths: list[str], configs: list[Config]) -> list[str]:
@@ -35,7 +35,7 @@ def load_networks(checkpoints: list[str]) -> list[Network]:
 
     loaded = [load_model(path) for path in checkpoints]
     labels = _labels(list(checkpoints), [config for _, config in loaded])
-    return [Network(network_label(label, config), config, model, os.fspath(path))
+    return [Network(network_label(label, config), config, model, recorded_path(path))
             for label, (model, config), path in zip(labels, loaded, checkpoints)]
 
 

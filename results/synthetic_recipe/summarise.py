@@ -1,7 +1,7 @@
 """Collects the synthetic recipe's `jaxdc eval` results into summary.md and summary.json (run.sh calls it).
 
 Usage: python summarise.py WORK_DIR   (WORK_DIR/evals/{test,val}/<run>/results.json for every run of run.sh)
-Writes the learning targets read on the test rooms (the full run), and per split the component table: each run's
+Writes the learning targets read on the test scenes (the full run), and per split the component table: each run's
 Ours and D0 rows overall, in the edge band and in the rest, the propagation's gain over D0, and the attention
 diagnostics of its first and last step; and, where WORK_DIR/evals/cross/<name>/results.json exist (a model on
 another style's scenes, results/furnished_recipe/run.sh), one row per such evaluation against linear interpolation.
@@ -39,7 +39,7 @@ def _f(value, digits=4) -> str:
 
 
 def targets_table(full: dict) -> list[str]:
-    """The learning targets, each with the full run's measurement on the test rooms and whether it is met."""
+    """The learning targets, each with the full run's measurement on the test scenes and whether it is met."""
     o = full["ours"]
     checks = [
         ("Ours RMSE ≤ 0.85 × linear RMSE", f"{full['rmse_vs_linear']:.3f} × ({_f(o['rmse'])} vs "
@@ -51,7 +51,7 @@ def targets_table(full: dict) -> list[str]:
         ("propagation ≥ 5 % better than D0 in the edge band (RMSE)", f"{full['gain_edge_rmse']:.1%}",
          full["gain_edge_rmse"] >= 0.05),
     ]
-    lines = ["| target | measured (test rooms) | met |", "| --- | --- | --- |"]
+    lines = ["| target | measured (test scenes) | met |", "| --- | --- | --- |"]
     lines += [f"| {name} | {value} | {'yes' if met else '**no**'} |" for name, value, met in checks]
     return lines
 
@@ -106,8 +106,8 @@ def main(work: str) -> None:
                     summary.setdefault(split, {})[name] = run_summary(json.load(f))
     lines = []
     if "full" in summary.get("test", {}):
-        lines += ["## Targets (full run, test rooms)", ""] + targets_table(summary["test"]["full"]) + [""]
-    for split, title in (("test", "test rooms (reported)"), ("val", "validation rooms (where choices are made)")):
+        lines += ["## Targets (full run, test scenes)", ""] + targets_table(summary["test"]["full"]) + [""]
+    for split, title in (("test", "test scenes (reported)"), ("val", "validation scenes (where choices are made)")):
         if split in summary:
             images = next(iter(summary[split].values()))["num_images"]
             lines += [f"## Components, {title}: {images} images", ""] + component_table(summary[split]) + [""]
