@@ -15,7 +15,7 @@ import os
 import sys
 
 LINEAR, SCAFFOLD = "Linear interpolation", "Scaffold (the network's input interpolation)"
-RUNS = ("full", "no_attention", "no_3d_perception")  # run.sh's order
+RUNS = ("full", "no_attention", "no_3d_perception", "steps6")  # run.sh's order (steps6: furnished, validation only)
 
 
 def run_summary(record: dict) -> dict:
