@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import sys
 
 DEFAULT_CONFIG = "configs/synthetic.py"
@@ -274,6 +275,7 @@ def _run_export(args) -> int:
         raise ConfigError(f"--out {args.out}: a model file is named FILE.npz")
     from jaxdc.train.model_file import describe, export_checkpoint
     path, provenance = export_checkpoint(args.checkpoint, args.out, overwrite=args.overwrite,
+                                         command=shlex.join(["jaxdc", *args.argv]),
                                          training_command=args.training_command)
     print(f"model file written: {path} ({describe(provenance)})")
     return 0
@@ -329,7 +331,9 @@ def _exit_quietly_on_broken_pipe() -> int:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
+    args.argv = argv  # the command line as given, for the provenance a command records
     from jaxdc.errors import ConfigError, InputDataError, Interrupted, TrainingDiverged
     try:
         code = args.run(args)

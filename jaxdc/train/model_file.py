@@ -20,6 +20,7 @@ from __future__ import annotations
 import datetime
 import json
 import os
+import shlex
 import subprocess
 import sys
 import zipfile
@@ -163,7 +164,7 @@ def export_checkpoint(checkpoint: str | os.PathLike, out: str | os.PathLike, ove
     _refuse_existing(out, overwrite)  # before the checkpoint is read
     model, config, step = load_checkpoint(checkpoint)
     provenance = {
-        "command": command if command is not None else " ".join(["jaxdc", *sys.argv[1:]]),
+        "command": command if command is not None else shlex.join(["jaxdc", *sys.argv[1:]]),
         "training_command": training_command,
         "config": config.name, "seed": config.seed, "steps": step,
         "checkpoint": os.fspath(checkpoint),  # as given: the file may travel to other machines

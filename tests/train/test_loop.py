@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import shlex
 import subprocess
 
 import jax
@@ -104,12 +105,14 @@ def test_export_writes_the_newest_good_step_or_a_named_one_as_a_model_file(runs,
 
     workdir = runs["full_dir"]
     out = tmp_path / "model.npz"
-    assert main(["export", "--checkpoint", workdir, "--out", str(out), "--training-command", "jaxdc train ..."]) == 0
+    argv = ["export", "--checkpoint", workdir, "--out", str(out), "--training-command", "jaxdc train ..."]
+    assert main(argv) == 0
     assert f"model file written: {out}" in capsys.readouterr().out
     model, config, provenance = load_model_file(out)
     assert config == tiny_config(runs["root"], workdir)
     assert provenance["steps"] == 4 and provenance["seed"] == 0 and provenance["checkpoint"] == workdir
-    assert provenance["command"].startswith("jaxdc ") and provenance["training_command"] == "jaxdc train ..."
+    # The command as given to main (quoted so that it runs again), not the process's own argv (pytest's).
+    assert provenance["command"] == shlex.join(["jaxdc", *argv]) and provenance["training_command"] == "jaxdc train ..."
     assert provenance["date"].endswith("+00:00")
     head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=os.path.dirname(os.path.dirname(os.path.dirname(
         os.path.abspath(__file__)))), capture_output=True, text=True)
