@@ -72,11 +72,11 @@ def test_eval_refuses_to_replace_an_earlier_evaluation_before_any_work(tmp_path,
     (out / earlier).write_text("an earlier evaluation\n")
     argv = ["eval", "--checkpoint", str(tmp_path / "nowhere"), "--data", str(tmp_path), "--out", str(out)]
     code, err = exit_code_and_err(argv, capsys)
-    assert f"{out / earlier}: exists already: choose another --out, or pass --overwrite" in err, err
+    assert code == 1 and f"{out / earlier}: exists already: choose another --out, or pass --overwrite" in err, err
     assert (out / earlier).read_text() == "an earlier evaluation\n"
     # Control: with --overwrite the guard lets the command go on, to the missing checkpoint.
     code, err = exit_code_and_err(argv + ["--overwrite"], capsys)
-    assert "exists already" not in err and "nowhere" in err, err
+    assert code == 1 and "exists already" not in err and "nowhere" in err, err
 
 
 def test_complete_checks_its_output_folder_before_the_network_runs(tmp_path, capsys, monkeypatch):
