@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import signal
+from collections.abc import Iterable
 
 
 class InputDataError(ValueError):
@@ -23,6 +24,14 @@ class InputDataError(ValueError):
         self.source = str(source)
         self.problem = problem
         super().__init__(f"{self.source}: {problem}")
+
+
+def refuse_existing(paths: Iterable[str | os.PathLike], instead: str = "another --out") -> None:
+    """InputDataError naming the first of `paths` that exists: a command's outputs never replace a file
+    unless it was given --overwrite (the caller checks that flag)."""
+    for path in paths:
+        if os.path.exists(path):
+            raise InputDataError(path, f"exists already: choose {instead}, or pass --overwrite")
 
 
 class ConfigError(ValueError):

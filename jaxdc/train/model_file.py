@@ -31,7 +31,7 @@ import numpy as np
 from flax import nnx
 
 from jaxdc.config import Config, config_from_dict, config_to_dict
-from jaxdc.errors import InputDataError
+from jaxdc.errors import InputDataError, refuse_existing
 from jaxdc.train.checkpoint import load_checkpoint, non_finite_leaves, split_model, state_digest
 from jaxdc.train.state import build_model
 
@@ -50,8 +50,8 @@ def _named_leaves(tree) -> list[tuple[str, object]]:
 
 
 def _refuse_existing(path: str | os.PathLike, overwrite: bool) -> None:
-    if os.path.exists(path) and not overwrite:
-        raise InputDataError(path, "exists already: choose another file, or pass --overwrite")
+    if not overwrite:
+        refuse_existing([path], instead="another file")
 
 
 def save_model_file(path: str | os.PathLike, model: nnx.Module, config: Config, provenance: dict,

@@ -28,7 +28,7 @@ import numpy as np
 from tqdm import tqdm
 
 from jaxdc.data.io import DEPTH_SCALE, read_depth, read_intrinsics, read_rgb
-from jaxdc.errors import InputDataError
+from jaxdc.errors import InputDataError, refuse_existing
 from jaxdc.eval.figures import colourise_depth
 from jaxdc.eval.pointcloud import depth_to_points, write_ply
 
@@ -99,10 +99,7 @@ def plan_jobs(rgb: str, sparse: str, intrinsics: str, out: str) -> list[Job]:
 
 def check_not_overwriting(jobs: list[Job]) -> None:
     """InputDataError naming the first output file that exists already."""
-    for job in jobs:
-        for path in (job.depth_png, job.colour_png, job.cloud_ply):
-            if os.path.exists(path):
-                raise InputDataError(path, "exists already: choose another --out, or pass --overwrite")
+    refuse_existing(path for job in jobs for path in (job.depth_png, job.colour_png, job.cloud_ply))
 
 
 def _read_inputs(job: Job) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

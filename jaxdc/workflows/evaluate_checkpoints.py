@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 
 from jaxdc.config import Config
-from jaxdc.errors import InputDataError
+from jaxdc.errors import refuse_existing
 from jaxdc.eval.evaluate import Network, evaluate_networks, network_label, result_paths, write_results
 from jaxdc.pretrained import recorded_path, shipped_label, shipped_name
 
@@ -49,9 +49,7 @@ def run_eval_command(checkpoints: list[str], data: str, protocol: str | None = N
     file, raised before any work).
     """
     if not overwrite:
-        for path in result_paths(out):
-            if os.path.exists(path):
-                raise InputDataError(path, "exists already: choose another --out, or pass --overwrite")
+        refuse_existing(result_paths(out))
     record = evaluate_networks(load_networks(checkpoints), data, protocol, sparsity, split, dataset=dataset,
                                variant=variant)
     json_path, md_path = write_results(record, out)
