@@ -216,6 +216,29 @@ def _run_eval(args) -> int:
                             variant=args.variant, overwrite=args.overwrite)
 
 
+def _reach_parser(sub) -> None:
+    p = sub.add_parser("reach", help="the best one propagation step could do from a network's D0, per neighbour set")
+    p.add_argument("--checkpoint", required=True, help="train workdir, checkpoints/<step> folder or .npz model file")
+    p.add_argument("--data", required=True, help="dataset root (its kind detected from the files)")
+    p.add_argument("--k", type=_int_list, default=None,
+                   help="comma-separated k of the 3-D and 2-D sets (default: the model's k and twice it)")
+    p.add_argument("--sparsity", type=_positive_int, default=None,
+                   help="sparse points per image (default: the checkpoint's first eval sparsity)")
+    p.add_argument("--split", choices=("train", "val", "test"), default=None, help="default: the checkpoint's")
+    p.add_argument("--out", required=True, help="output folder for reach.json and reach.md")
+    p.add_argument("--overwrite", action="store_true", help="replace reach.json / reach.md (default: refuse)")
+    p.set_defaults(run=_run_reach)
+
+
+def _run_reach(args) -> int:
+    _check_output_folder(args.out, "--out")
+    from jaxdc.workflows.neighbour_reach import run_reach
+    _, table = run_reach(args.checkpoint, args.data, args.out, ks=args.k, sparsity=args.sparsity, split=args.split,
+                         overwrite=args.overwrite)
+    print(f"table: {table}")
+    return 0
+
+
 def _ablate_parser(sub) -> None:
     p = sub.add_parser("ablate", help="train and evaluate the ablation and sparsity variants (Tables 3-6)")
     _add_config_args(p)
@@ -315,7 +338,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="jaxdc", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for add in (_synth_parser, _poses_parser, _train_parser, _eval_parser, _ablate_parser,
+    for add in (_synth_parser, _poses_parser, _train_parser, _eval_parser, _reach_parser, _ablate_parser,
                 _complete_parser, _export_parser, _bench_parser, _demo_parser):
         add(sub)
     return parser

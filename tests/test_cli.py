@@ -5,7 +5,7 @@ import pytest
 
 from jaxdc.cli import build_parser, main
 
-COMMANDS = ["synth", "poses", "train", "eval", "ablate", "complete", "export", "bench", "demo"]
+COMMANDS = ["synth", "poses", "train", "eval", "reach", "ablate", "complete", "export", "bench", "demo"]
 
 
 @pytest.mark.parametrize("command", COMMANDS)

@@ -55,6 +55,7 @@ def test_bad_config_values_exit_2_naming_the_field(capsys, override, named):
 @pytest.mark.parametrize("argv", [
     ["synth", "--out", "{file}", "--scenes", "1", "--frames", "1"],
     ["eval", "--checkpoint", "nowhere", "--data", "nowhere", "--out", "{file}"],
+    ["reach", "--checkpoint", "nowhere", "--data", "nowhere", "--out", "{file}"],
     ["ablate", "--out", "{file}"],
 ])
 def test_an_output_folder_that_is_a_file_is_refused_before_any_work(tmp_path, capsys, argv):

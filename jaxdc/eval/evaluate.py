@@ -167,6 +167,23 @@ def diagnose_batches(batches: Iterable[dict[str, np.ndarray]], networks: list[Ne
     return summary
 
 
+def data_setting(config: Config, data: str, dataset: str | None = None, protocol: str | None = None
+                 ) -> tuple[Config, Protocol]:
+    """(config reading `data` with the reader of its kind, protocol) for a network trained with `config`.
+
+    dataset: the kind of the data, None = detected from its files. protocol: None = the config's own on data
+    of the kind it trained on, else the data kind's (`KIND_PROTOCOLS`).
+    """
+    from jaxdc.data.readers import DATASET_KINDS, detect_dataset
+
+    kind = dataset or detect_dataset(data)
+    if kind not in DATASET_KINDS:
+        raise ConfigError(f"dataset {kind!r}: expected one of {DATASET_KINDS}")
+    reading = dataclasses.replace(config, data=dataclasses.replace(config.data, dataset=kind))
+    return reading, get_protocol(protocol or (config.eval.protocol if kind == config.data.dataset
+                                              else KIND_PROTOCOLS.get(kind, kind)))
+
+
 def evaluate_networks(networks: list[Network], data: str, protocol: str | None = None,
                       sparsity: tuple[int, ...] | None = None, split: str | None = None,
                       dataset: str | None = None, variant: str | None = None,
@@ -187,16 +204,11 @@ def evaluate_networks(networks: list[Network], data: str, protocol: str | None =
     if not networks:
         raise InputDataError("checkpoints", "nothing to evaluate: no checkpoint given")
     from jaxdc.data.pipeline import make_eval_batches
-    from jaxdc.data.readers import DATASET_KINDS, VOID_LAYOUT_KINDS, check_sparse_variant, detect_dataset
+    from jaxdc.data.readers import VOID_LAYOUT_KINDS, check_sparse_variant
 
-    kind = dataset or detect_dataset(data)
-    if kind not in DATASET_KINDS:
-        raise ConfigError(f"dataset {kind!r}: expected one of {DATASET_KINDS}")
     first = networks[0].config
-    config = dataclasses.replace(first, data=dataclasses.replace(first.data, dataset=kind))
-    # the config's protocol where the data is of the kind it trained on, else the data kind's own
-    protocol_ = get_protocol(protocol or (first.eval.protocol if kind == first.data.dataset
-                                          else KIND_PROTOCOLS.get(kind, kind)))
+    config, protocol_ = data_setting(first, data, dataset, protocol)
+    kind = config.data.dataset
     split = split or first.eval.split
     if variant is not None:
         if sparsity:

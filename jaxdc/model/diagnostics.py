@@ -41,6 +41,14 @@ def attention_entropy(beta: jax.Array, mask: jax.Array) -> jax.Array:
     return -jnp.sum(jnp.where(mask, xlogy(beta, beta), 0.0), axis=-1)
 
 
+def propagation_input(model: DepthCompletionNet, rgb: jax.Array, sparse: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """What the first propagation step starts from: (guidance x (N,H,W,C), depth (N,H,W,1) metres), the
+    depth being D0 with the sparse measurements re-inserted when `model.replace_sparse`."""
+    scaffold = scaffold_depth(sparse) if model.config.scaffold else None
+    d0, x = model.encoder_decoder(rgb, sparse, scaffold)
+    return x, model.propagation.insert_sparse(d0, sparse)
+
+
 def propagation_diagnostics(model: DepthCompletionNet, rgb: jax.Array, sparse: jax.Array, K: jax.Array
                             ) -> dict[str, jax.Array]:
     """The diagnostics of one batch (module docstring).
@@ -52,10 +60,8 @@ def propagation_diagnostics(model: DepthCompletionNet, rgb: jax.Array, sparse: j
       re-run steps' depths.
     """
     check_inputs(rgb, sparse, K)
-    scaffold = scaffold_depth(sparse) if model.config.scaffold else None
-    d0, x = model.encoder_decoder(rgb, sparse, scaffold)
+    x, depth = propagation_input(model, rgb, sparse)
     propagation = model.propagation
-    depth = propagation.insert_sparse(d0, sparse)
     per_step = {name: [] for name in DIAGNOSTIC_NAMES}
     depths = []
     for _ in range(propagation.steps):
