@@ -21,6 +21,9 @@ class ModelConfig:
     mlp_hidden: int = 32  # hidden width of the psi (attention) and phi (feature) MLPs
     mlp_layers: int = 3  # linear layers of psi and phi (the paper's "three-layer MLP"), >= 2
     attention: bool = True  # ablation: False -> uniform weights over self and neighbours
+    # s: psi's logits times s before the softmax, psi's last layer initialised divided by s: the same attention
+    # at initialisation, learning s times faster in logit space (1 = the paper; docs/model.md)
+    attention_logit_scale: float = 1.0
     perception_3d: bool = True  # ablation: False -> neighbours by 2-D image distance
     replace_sparse: bool = True  # re-insert the sparse measurements into every step's depth (d0 stays raw)
     scaffold: bool = False  # feed a classical interpolation of the sparse map and predict D0 as its correction
@@ -37,5 +40,5 @@ class ModelConfig:
         checks.at_least(1, "base_width", "guidance_channels", "norm_groups", "propagation_steps", "num_neighbours",
                         "window_radius", "window_dilation", "mlp_hidden", "propagation_block_pixels")
         checks.at_least(2, "mlp_layers")
-        checks.positive("d0_log_range")
+        checks.positive("d0_log_range", "attention_logit_scale")
         return checks.problems

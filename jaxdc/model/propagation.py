@@ -7,8 +7,9 @@ One step, for every pixel i with guidance feature x_i (C channels) and depth d_i
      the 3-D offset in units of the window's half-width at the query's depth (a window neighbour on the
      same fronto-parallel plane has |e| <= ~1.4; a depth jump of one window width gives e_z ~ 1), so it is
      scale-free and O(1) for the MLPs; the self edge has e_ii = 0;
-  4. attention (Eq. 5): beta_ij = softmax over j in {i} u N(i) of psi(x_i || x_j || e_ij), psi an MLP with one
-     output; the self term is psi(x_i || x_i || 0); invalid neighbour slots get -inf logits;
+  4. attention (Eq. 5): beta_ij = softmax over j in {i} u N(i) of s psi(x_i || x_j || e_ij), psi an MLP with one
+     output, s = `attention_logit_scale` (1 in the paper); the self term is psi(x_i || x_i || 0); invalid
+     neighbour slots get -inf logits;
   5. feature update (Eq. 6): x_i <- beta_ii phi(x_i || 0 || 0) + sum_j beta_ij phi(x_i || x_j - x_i || e_ij),
      phi an MLP with C outputs;
   6. depth update (Eq. 2 with beta as the affinity): d_i <- beta_ii d_i + sum_j beta_ij d_j, then (optionally)
@@ -89,7 +90,12 @@ class Propagation(nnx.Module):
         self.replace_sparse = config.replace_sparse
         self.remat = config.remat
         self.block_pixels = config.propagation_block_pixels
+        self.logit_scale = config.attention_logit_scale
         self.psi = EdgeMLP(c, h, 1, config.mlp_layers, rngs=rngs) if config.attention else None
+        if self.psi is not None and self.logit_scale != 1.0:
+            # Initial logits unchanged (the softmax sees scale * kernel / scale); Adam's steps on the kernel,
+            # of about the learning rate whatever the gradient's size, move the logits `scale` times faster.
+            self.psi.last.kernel[...] = self.psi.last.kernel[...] / self.logit_scale
         self.phi = EdgeMLP(c, h, c, config.mlp_layers, rngs=rngs)
 
     def __call__(self, guidance: jax.Array, depth: jax.Array, sparse: jax.Array, K: jax.Array,
@@ -164,11 +170,12 @@ class Propagation(nnx.Module):
         return jnp.concatenate([jnp.ones(valid.shape[:-1] + (1,), bool), valid], axis=-1)
 
     def _weights(self, logits: jax.Array | None, valid: jax.Array) -> jax.Array:
-        """beta (N, H, W, 1 + k) over [self, neighbours]: softmax of logits, or uniform when attention is off."""
+        """beta (N, H, W, 1 + k) over [self, neighbours]: softmax of logit_scale * logits, or uniform when attention
+        is off."""
         mask = self._slot_mask(valid)
         if logits is None:
             return mask / jnp.sum(mask, axis=-1, keepdims=True)
-        return jax.nn.softmax(jnp.where(mask, logits, -jnp.inf), axis=-1)
+        return jax.nn.softmax(jnp.where(mask, self.logit_scale * logits, -jnp.inf), axis=-1)
 
     def step(self, x: jax.Array, depth: jax.Array, sparse: jax.Array, K: jax.Array, per_edge: bool = False
              ) -> tuple[jax.Array, jax.Array]:

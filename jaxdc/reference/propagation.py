@@ -47,10 +47,11 @@ class Propagation(nn.Module):
     """T steps of attention propagation over 3-D window neighbours (reference for `jaxdc.model.Propagation`)."""
 
     def __init__(self, channels: int, hidden: int, layers: int, steps: int, k: int, radius: int,
-                 dilation: int = 1, attention: bool = True, replace_sparse: bool = True, perception_3d: bool = True):
+                 dilation: int = 1, attention: bool = True, replace_sparse: bool = True, perception_3d: bool = True,
+                 logit_scale: float = 1.0):
         super().__init__()
         self.steps, self.k, self.radius, self.dilation = steps, k, radius, dilation
-        self.replace_sparse, self.perception_3d = replace_sparse, perception_3d
+        self.replace_sparse, self.perception_3d, self.logit_scale = replace_sparse, perception_3d, logit_scale
         self.psi = EdgeMLP(channels, hidden, 1, layers) if attention else None
         self.phi = EdgeMLP(channels, hidden, channels, layers)
 
@@ -59,7 +60,7 @@ class Propagation(nn.Module):
         """From a `jaxdc.model.config.ModelConfig`."""
         return cls(config.guidance_channels, config.mlp_hidden, config.mlp_layers, config.propagation_steps,
                    config.num_neighbours, config.window_radius, config.window_dilation, config.attention,
-                   config.replace_sparse, config.perception_3d)
+                   config.replace_sparse, config.perception_3d, config.attention_logit_scale)
 
     def _insert_sparse(self, depth: torch.Tensor, sparse: torch.Tensor) -> torch.Tensor:
         return torch.where(sparse > 0, sparse, depth) if self.replace_sparse else depth
@@ -118,14 +119,13 @@ class Propagation(nn.Module):
             x_new = self.mix(beta, phi_self, phi_edge)
         return x_new, self._insert_sparse(self.mix(beta, depth, d_j), sparse)
 
-    @staticmethod
-    def weights(logits: torch.Tensor | None, valid: torch.Tensor) -> torch.Tensor:
-        """beta (N, H, W, 1 + k) over [self, neighbours]: softmax of the logits over the valid slots, or uniform
-        over them when attention is off (logits None)."""
+    def weights(self, logits: torch.Tensor | None, valid: torch.Tensor) -> torch.Tensor:
+        """beta (N, H, W, 1 + k) over [self, neighbours]: softmax of logit_scale * logits over the valid slots, or
+        uniform over them when attention is off (logits None)."""
         mask = torch.cat([torch.ones_like(valid[..., :1]), valid], dim=-1)
         if logits is None:
             return mask.float() / mask.float().sum(dim=-1, keepdim=True)
-        return torch.softmax(logits.masked_fill(~mask, -torch.inf), dim=-1)
+        return torch.softmax((self.logit_scale * logits).masked_fill(~mask, -torch.inf), dim=-1)
 
     @staticmethod
     def mix(beta: torch.Tensor, v_i: torch.Tensor, v_j: torch.Tensor) -> torch.Tensor:

@@ -12,6 +12,7 @@ from flax import nnx
 
 from jaxdc.geometry import backproject, gather_neighbours, topk_neighbours_2d, topk_neighbours_3d
 from jaxdc.model.config import ModelConfig
+from jaxdc.model.diagnostics import attention_entropy
 from jaxdc.model.propagation import Propagation, row_blocks
 
 H, W, C = 12, 14, 6
@@ -68,6 +69,24 @@ def test_without_attention_weights_are_uniform():
     expected = (np.asarray(depth)[..., 0] + (d_j * valid).sum(-1)) / (1.0 + valid.sum(-1))
     assert valid.min() == 0.0  # border pixels have fewer valid neighbours: the mean must skip those slots
     np.testing.assert_allclose(np.asarray(new_depth)[..., 0], expected, rtol=1e-6, atol=1e-6)
+
+
+def test_attention_logit_scale_keeps_the_initial_attention_and_speeds_up_its_learning():
+    x, depth, sparse, K = _inputs(3)
+    plain = Propagation(BASE, rngs=nnx.Rngs(4))
+    scaled = Propagation(dataclasses.replace(BASE, attention_logit_scale=4.0), rngs=nnx.Rngs(4))
+    weights = lambda prop: np.asarray(prop.attention_weights(x, depth, K)[0])  # noqa: E731
+    # Same weights at initialisation (the kernel is divided by 4, the logits multiplied by 4: exact in binary).
+    np.testing.assert_allclose(weights(scaled), weights(plain), rtol=1e-6, atol=1e-7)
+    # One equal change of psi's last kernel (what Adam's first step does to every entry, +-lr) moves the scaled
+    # model's logits 4 times as far: here the attention's entropy falls further.
+    for prop in (plain, scaled):
+        prop.psi.last.kernel[...] = prop.psi.last.kernel[...] + 0.5 * jnp.sign(prop.psi.last.kernel[...])
+    entropy = lambda prop: float(jnp.mean(attention_entropy(*prop.attention_weights(x, depth, K))))  # noqa: E731
+    assert entropy(scaled) < entropy(plain) - 0.05
+    # Control: the weights do depend on the scale once the kernels are equal.
+    scaled.psi.last.kernel[...] = plain.psi.last.kernel[...]
+    assert np.abs(weights(scaled) - weights(plain)).max() > 1e-3
 
 
 def test_perception_2d_uses_image_distance_neighbours():

@@ -18,6 +18,7 @@ CONFIGS = {
     "2-layer": dataclasses.replace(NYU_LIKE, mlp_layers=2),
     "no attention": dataclasses.replace(NYU_LIKE, attention=False, replace_sparse=False),
     "2-D neighbours": dataclasses.replace(NYU_LIKE, perception_3d=False),
+    "logit scale 3": dataclasses.replace(NYU_LIKE, attention_logit_scale=3.0),
 }
 
 

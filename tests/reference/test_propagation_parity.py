@@ -30,6 +30,16 @@ def test_steps_and_gradients_match_reference(torch):
         np.testing.assert_allclose(grad, ref_grad, rtol=0, atol=parity.RELATIVE_TOL * np.abs(ref_grad).max())
 
 
+@pytest.mark.parametrize("per_edge", [False, True])
+def test_attention_logit_scale_matches_reference(torch, per_edge):
+    from jaxdc.reference import parity
+
+    config = ModelConfig(guidance_channels=8, mlp_hidden=16, attention_logit_scale=3.0)
+    (x, d), (ref_x, ref_d) = parity.case_propagation_step(parity.make_scene(0, 2, 24, 32), config, per_edge)
+    np.testing.assert_allclose(x, ref_x, rtol=0, atol=parity.RELATIVE_TOL * np.abs(ref_x).max())
+    np.testing.assert_allclose(d, ref_d, rtol=parity.RELATIVE_TOL)
+
+
 def test_uniform_weights_ablation_matches_reference(torch):
     from jaxdc.reference import parity
 
