@@ -4,7 +4,8 @@ Usage: python summarise.py WORK_DIR   (WORK_DIR/evals/{test,val}/<run>/results.j
 Writes the learning targets read on the test scenes (the full run), and per split the component table: each run's
 Ours and D0 rows overall, in the edge band and in the rest, the propagation's gain over D0, and the attention
 diagnostics of its first and last step; and, where WORK_DIR/evals/cross/<name>/results.json exist (a model on
-another style's scenes, results/furnished_recipe/run.sh), one row per such evaluation against linear interpolation.
+another style's scenes, results/furnished_recipe/run.sh), one row per such evaluation against linear interpolation;
+and where WORK_DIR/evals/reach/<run>/reach.json exist (`jaxdc reach`), the neighbour-reach table.
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ import os
 import sys
 
 LINEAR, SCAFFOLD = "Linear interpolation", "Scaffold (the network's input interpolation)"
-RUNS = ("full", "no_attention", "no_3d_perception", "steps6")  # run.sh's order (steps6: furnished, validation only)
+RUNS = ("full", "no_attention", "no_3d_perception", "steps6", "k16", "logit_scale10")  # run.sh order; the last
+# three: furnished-style variants, validation only
 
 
 def run_summary(record: dict) -> dict:
@@ -96,6 +98,36 @@ def cross_table(work: str) -> list[str]:
     return lines + [""]
 
 
+def reach_table(work: str) -> list[str]:
+    """One row per evals/reach/<run> (`jaxdc reach`): edge-band MAE of the propagation's input, of the trained
+    first step and of the best first step over each neighbour set, and the share of its own set's possible
+    repair that the trained step makes."""
+    runs = [name for name in RUNS if os.path.isfile(os.path.join(work, "evals", "reach", name, "reach.json"))]
+    if not runs:
+        return []
+    records = {}
+    for name in runs:
+        with open(os.path.join(work, "evals", "reach", name, "reach.json")) as f:
+            records[name] = json.load(f)
+    first = records[runs[0]]
+    sets = [row["depth"] for row in first["rows"][2:]]
+    lines = ["## Neighbour reach (`jaxdc reach`), edge band: what one propagation step does and could do", "",
+             f"Edge MAE [m] on the {first['num_images']} images of `{first['data']}` (its {first['split']} split). "
+             "'best' = the best depth any attention could write in one step over that set; 'made' = (input - "
+             "trained step) / (input - best over the network's own set).", "",
+             "| run | own set | input | trained step 1 | made | " + " | ".join(sets) + " |",
+             "| --- | --- | ---: | ---: | ---: |" + " ---: |" * len(sets)]
+    for name, record in records.items():
+        edge = {row["depth"]: row["metrics"]["edge_mae"] for row in record["rows"]}
+        labels = list(edge)
+        start, trained = edge[labels[0]], edge[labels[1]]
+        own = next(label for label in labels if label.endswith(record["own_set"]))
+        made = (start - trained) / (start - edge[own])
+        lines.append(f"| {name} | {record['own_set']} | {_f(start)} | {_f(trained)} | {made:.0%} | "
+                     + " | ".join(_f(edge[label]) if label in edge else "–" for label in sets) + " |")
+    return lines + [""]
+
+
 def main(work: str) -> None:
     summary = {}
     for split in ("test", "val"):
@@ -111,7 +143,7 @@ def main(work: str) -> None:
         if split in summary:
             images = next(iter(summary[split].values()))["num_images"]
             lines += [f"## Components, {title}: {images} images", ""] + component_table(summary[split]) + [""]
-    lines += cross_table(work)
+    lines += cross_table(work) + reach_table(work)
     with open(os.path.join(work, "summary.md"), "w") as f:
         f.write("\n".join(lines))
     with open(os.path.join(work, "summary.json"), "w") as f:
