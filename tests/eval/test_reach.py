@@ -64,9 +64,9 @@ def test_no_propagation_step_beats_the_bound_of_its_own_neighbour_set():
     config = ModelConfig(guidance_channels=4, mlp_hidden=8, mlp_layers=2, num_neighbours=6, window_radius=2)
     propagation = Propagation(config, rngs=nnx.Rngs(0))
     x = jax.random.normal(jax.random.key(0), depth.shape[:3] + (4,))
-    _, stepped = propagation.step(x, depth, jnp.zeros_like(depth), K)
+    _, stepped = jax.jit(lambda *inputs: propagation.step(*inputs))(x, depth, jnp.zeros_like(depth), K)
     step_error = np.abs(np.asarray(stepped) - np.asarray(gt))
-    own = neighbour_sets(depth, K, (6,), radius=2)["3-D k=6"]
+    own = jax.jit(neighbour_sets, static_argnums=(2, 3))(depth, K, (6,), 2)["3-D k=6"]
     assert np.all(step_error >= np.abs(np.asarray(best_step_depth(depth, gt, *own)) - np.asarray(gt)) - 1e-5)
     # Control: the bound of a smaller set (self only: the input itself) is not one for the step, which moves
     # pixels towards the true depth somewhere; so the assertion above is not true of any depth map.
