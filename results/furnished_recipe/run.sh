@@ -3,10 +3,12 @@
 # style: the same commands as results/synthetic_recipe/run.sh with `jaxdc synth --style furnished` (30 scenes x
 # 8 frames at 96x128, seed 0, 5 test scenes; validation: seed 1's 5 held-out scenes). Then each style's model
 # on the other style's scenes (the rooms model is the shipped jaxdc/pretrained/rooms.npz): evals/cross/;
-# validation-only variants (steps6, k16, logit_scale10); and `jaxdc reach` of each run on the validation scenes.
+# validation-only variants (steps6, k16, logit_scale10, and full_seed1: the full run with seed 1); and
+# `jaxdc reach` of each run on the validation scenes.
 # The full run is the shipped jaxdc/pretrained/furnished.npz (exported from WORK/runs/full by `jaxdc export`).
 #   bash results/furnished_recipe/run.sh [WORK]     (default WORK = runs/furnished_recipe)
-# Run time on 2 idle cores: about a minute to render, ~17 min per run (steps6: ~30 min), a minute per evaluation, 20 s per reach.
+# Run time on 2 idle cores: about a minute to render, ~17 min per run (steps6, k16, logit_scale10: ~30 min), a
+# minute per evaluation, 20 s per reach.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 work="${1:-runs/furnished_recipe}"
@@ -26,14 +28,19 @@ cross furnished_model_on_rooms_test runs/full rooms
 # (a wider 3-D set) and attention logits that learn 10 times faster (model.attention_logit_scale).
 variant() {  # name, overrides...
   local name=$1; shift
-  [ -d "runs/$name/checkpoints" ] || jaxdc train --config synthetic --set data.root=data --set "train.workdir=runs/$name" "$@"
+  [ -d "runs/$name/checkpoints" ] || jaxdc train --config synthetic --set data.root=data \
+      --set "train.workdir=runs/$name" "$@"
   [ -f "evals/val/$name/results.json" ] || jaxdc eval --checkpoint "runs/$name" --data val --out "evals/val/$name"
 }
 variant steps6 --set model.propagation_steps=6
 variant k16 --set model.num_neighbours=16
 variant logit_scale10 --set model.attention_logit_scale=10.0
+# The full run again with seed 1 (initialisation and data order): how far two seeds of one recipe differ, the
+# yardstick for the differences between the variants above.
+variant full_seed1 --set seed=1
 # Neighbour reach on the validation scenes: the best one propagation step could do from each run's D0.
-for name in full no_attention no_3d_perception k16 logit_scale10; do
-  [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 --out "evals/reach/$name"
+for name in full full_seed1 no_attention no_3d_perception k16 logit_scale10; do
+  [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 \
+      --out "evals/reach/$name"
 done
 python "$here/../synthetic_recipe/summarise.py" .

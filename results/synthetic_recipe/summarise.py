@@ -16,8 +16,8 @@ import os
 import sys
 
 LINEAR, SCAFFOLD = "Linear interpolation", "Scaffold (the network's input interpolation)"
-RUNS = ("full", "no_attention", "no_3d_perception", "steps6", "k16", "logit_scale10")  # run.sh order; the last
-# three: furnished-style variants, validation only
+RUNS = ("full", "full_seed1", "no_attention", "no_3d_perception", "steps6", "k16", "logit_scale10")  # run.sh's
+# runs; full_seed1 and the last three: furnished-style variants, validation only
 
 
 def run_summary(record: dict) -> dict:
