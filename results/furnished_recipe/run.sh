@@ -3,7 +3,7 @@
 # style: the same commands as results/synthetic_recipe/run.sh with `jaxdc synth --style furnished` (30 scenes x
 # 8 frames at 96x128, seed 0, 5 test scenes; validation: seed 1's 5 held-out scenes). Then each style's model
 # on the other style's scenes (the rooms model is the shipped jaxdc/pretrained/rooms.npz): evals/cross/;
-# validation-only variants (steps6, k16, logit_scale10, and full_seed1: the full run with seed 1); and
+# validation-only variants (steps6, k16, logit_scale10; full_seed1 and no_3d_perception_seed1: seed 1); and
 # `jaxdc reach` of each run on the validation scenes.
 # The full run is the shipped jaxdc/pretrained/furnished.npz (exported from WORK/runs/full by `jaxdc export`).
 #   bash results/furnished_recipe/run.sh [WORK]     (default WORK = runs/furnished_recipe)
@@ -35,11 +35,12 @@ variant() {  # name, overrides...
 variant steps6 --set model.propagation_steps=6
 variant k16 --set model.num_neighbours=16
 variant logit_scale10 --set model.attention_logit_scale=10.0
-# The full run again with seed 1 (initialisation and data order): how far two seeds of one recipe differ, the
-# yardstick for the differences between the variants above.
+# The full run and the 3-D ablation again with seed 1 (initialisation and data order): how far two seeds of one
+# recipe differ, the yardstick for the differences between the runs above, and a second pair for the ablation.
 variant full_seed1 --set seed=1
+variant no_3d_perception_seed1 --set model.perception_3d=False --set seed=1
 # Neighbour reach on the validation scenes: the best one propagation step could do from each run's D0.
-for name in full full_seed1 no_attention no_3d_perception k16 logit_scale10; do
+for name in full full_seed1 no_attention no_3d_perception no_3d_perception_seed1 k16 logit_scale10; do
   [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 \
       --out "evals/reach/$name"
 done

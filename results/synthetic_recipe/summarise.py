@@ -16,8 +16,9 @@ import os
 import sys
 
 LINEAR, SCAFFOLD = "Linear interpolation", "Scaffold (the network's input interpolation)"
-RUNS = ("full", "full_seed1", "no_attention", "no_3d_perception", "steps6", "k16", "logit_scale10")  # run.sh's
-# runs; full_seed1 and the last three: furnished-style variants, validation only
+# run.sh's runs; those after no_3d_perception are furnished-style variants, validation only
+RUNS = ("full", "no_attention", "no_3d_perception", "full_seed1", "no_3d_perception_seed1", "steps6", "k16",
+        "logit_scale10")
 
 
 def run_summary(record: dict) -> dict:
