@@ -38,6 +38,11 @@ WINDOW_LABEL = "window"
 REACH_METRICS = ("rmse", "mae", "edge_rmse", "edge_mae", "rest_rmse", "rest_mae")  # the table's columns
 
 
+def set_label(perception_3d: bool, k: int) -> str:
+    """The label of the k nearest in 3-D (the propagation's rule) or in the image (the ablation's)."""
+    return f"{'3-D' if perception_3d else '2-D'} k={k}"
+
+
 def best_step_depth(depth: jax.Array, gt: jax.Array, index: jax.Array, valid: jax.Array) -> jax.Array:
     """The depth (N, H, W, 1) in metres closest to gt that one convex step can write (module docstring).
 
@@ -62,10 +67,10 @@ def neighbour_sets(depth: jax.Array, K: jax.Array, ks: Iterable[int], radius: in
     sets = {}
     for k in ks:
         nbrs = topk_neighbours_3d(points, has_depth, k, radius, dilation)
-        sets[f"3-D k={k}"] = (nbrs.index, nbrs.valid)
+        sets[set_label(True, k)] = (nbrs.index, nbrs.valid)
     for k in ks:
         nbrs = topk_neighbours_2d(height, width, k, radius, dilation)
-        sets[f"2-D k={k}"] = (nbrs.index, nbrs.valid)
+        sets[set_label(False, k)] = (nbrs.index, nbrs.valid)
     window = topk_neighbours_2d(height, width, (2 * radius + 1) ** 2 - 1, radius, dilation)
     sets[WINDOW_LABEL] = (window.index, window.valid)
     return sets
@@ -90,7 +95,7 @@ def best_label(neighbour_set: str) -> str:
 
 def row_labels(ks: tuple[int, ...]) -> list[str]:
     """The rows of `reach_scores`, in table order: input, trained step, then the sets of `neighbour_sets`."""
-    sets = [f"3-D k={k}" for k in ks] + [f"2-D k={k}" for k in ks] + [WINDOW_LABEL]
+    sets = [set_label(True, k) for k in ks] + [set_label(False, k) for k in ks] + [WINDOW_LABEL]
     return [INPUT_LABEL, TRAINED_STEP_LABEL] + [best_label(label) for label in sets]
 
 

@@ -16,7 +16,7 @@ import os
 from jaxdc.errors import ConfigError, refuse_existing
 from jaxdc.eval.evaluate import data_setting, json_safe
 from jaxdc.eval.metrics import EdgeBand
-from jaxdc.eval.reach import reach_markdown, reach_scores
+from jaxdc.eval.reach import reach_markdown, reach_scores, set_label
 from jaxdc.workflows.evaluate_checkpoints import load_networks
 
 
@@ -56,7 +56,7 @@ def run_reach(checkpoint: str, data: str, out: str, ks: tuple[int, ...] | None =
     record = {
         "network": net.label, "checkpoint": net.checkpoint, "data": os.fspath(data),
         "dataset": config.data.dataset, "split": split, "sparsity": sparsity, "ks": list(ks),
-        "own_set": f"{'3-D' if model_config.perception_3d else '2-D'} k={k}",  # the one the network propagates over
+        "own_set": set_label(model_config.perception_3d, k),  # the one the network propagates over
         "window_radius": model_config.window_radius, "window_dilation": model_config.window_dilation,
         "protocol": dataclasses.asdict(protocol), "edge_band": band.describe(),
         "num_images": next(iter(scores.values())).count,
