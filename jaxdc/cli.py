@@ -217,7 +217,8 @@ def _run_eval(args) -> int:
 
 
 def _reach_parser(sub) -> None:
-    p = sub.add_parser("reach", help="the best one propagation step could do from a network's D0, per neighbour set")
+    p = sub.add_parser("reach", help="the best one step and T greedy steps of propagation from a network's D0, "
+                                     "per neighbour set")
     p.add_argument("--checkpoint", required=True, help="train workdir, checkpoints/<step> folder or .npz model file")
     p.add_argument("--data", required=True, help="dataset root (its kind detected from the files)")
     p.add_argument("--k", type=_int_list, default=None,

@@ -8,9 +8,15 @@ closest to the true depth g_i it can write is
     best_i = clip(g_i, lo_i, hi_i)   (metres).
 
 Scored like a prediction, best_i gives the error of an ideal attention: a lower bound on the error of any
-step from that depth with that neighbour set (T steps reach further, each from the last one's depth; this
-bounds one step). Comparing the bound between neighbour sets on the same input depth says whether the
-neighbour rule or the attention limits what propagation can repair.
+step from that depth with that neighbour set. Comparing the bound between neighbour sets on the same input
+depth says whether the neighbour rule or the attention limits what propagation can repair.
+
+T steps reach further, each from the last one's depth. `greedy_steps_depth` repeats the best step T times, each
+from the previous one's output (the 3-D sets re-chosen on it, as the network does, and the sparse points
+re-inserted when the model does): a sequence of convex steps, so some attention can make it (up to a softmax's
+strictly positive weights), and its error is one that T ideal steps reach. Unlike the one-step row it is not a
+lower bound: a step that leaves a pixel off its own best value can open a better range to a pixel downstream.
+Per pixel it is never worse than the previous step (a pixel's own depth is always in its range).
 
 Neighbour sets (`neighbour_sets`), all chosen from the same (2r+1)^2 - 1 window candidates of the model:
   "3-D k=<k>"   the propagation's rule: the k candidates nearest in 3-D to the back-projected depth;
@@ -21,7 +27,7 @@ Neighbour sets (`neighbour_sets`), all chosen from the same (2r+1)^2 - 1 window 
 from __future__ import annotations
 
 import functools
-from typing import Any, Iterable
+from typing import Any, Callable, Iterable
 
 import jax
 import jax.numpy as jnp
@@ -48,14 +54,26 @@ def best_step_depth(depth: jax.Array, gt: jax.Array, index: jax.Array, valid: ja
 
     Args:
       depth: (N, H, W, 1) the step's input depth, metres.
-      gt: (N, H, W, 1) true depth, metres (0 = none: the result there is lo, and is not scored).
+      gt: (N, H, W, 1) true depth, metres (0 = none: the input depth is kept there, and is not scored).
       index: (N or 1, H, W, k) int flat neighbour indices; valid: (N or 1, H, W, k) bool.
     """
     values = gather_neighbours(depth, index)[..., 0]  # (N, H, W, k)
     valid = jnp.broadcast_to(valid, values.shape)
     lo = jnp.minimum(depth[..., 0], jnp.min(jnp.where(valid, values, jnp.inf), axis=-1))
     hi = jnp.maximum(depth[..., 0], jnp.max(jnp.where(valid, values, -jnp.inf), axis=-1))
-    return jnp.clip(gt[..., 0], lo, hi)[..., None]
+    return jnp.where(gt > 0, jnp.clip(gt[..., 0], lo, hi)[..., None], depth)
+
+
+def greedy_steps_depth(depth: jax.Array, gt: jax.Array, steps: int, choose: Callable[[jax.Array], tuple],
+                       insert_sparse: Callable[[jax.Array], jax.Array] = lambda d: d) -> jax.Array:
+    """The best step repeated `steps` times, each from the previous output (module docstring), metres.
+
+    depth, gt: (N, H, W, 1) as in `best_step_depth`; choose: depth -> (index, valid) of the neighbour set on that
+    depth (re-chosen every step); insert_sparse: what the model does to each step's output (default: nothing).
+    """
+    for _ in range(steps):
+        depth = insert_sparse(best_step_depth(depth, gt, *choose(depth)))
+    return depth
 
 
 def neighbour_sets(depth: jax.Array, K: jax.Array, ks: Iterable[int], radius: int, dilation: int = 1
@@ -81,10 +99,20 @@ def _reach_depths(graphdef, state, rgb, sparse, K, gt, ks):
     model = nnx.merge(graphdef, state)
     x, depth = propagation_input(model, rgb, sparse)
     propagation = model.propagation
-    _, trained = propagation.step(x, depth, sparse, K)
-    depths = {INPUT_LABEL: depth, TRAINED_STEP_LABEL: trained}
-    for label, (index, valid) in neighbour_sets(depth, K, ks, propagation.radius, propagation.dilation).items():
+    steps = propagation.steps
+    trained = propagation(x, depth, sparse, K)
+    depths = {INPUT_LABEL: depth, TRAINED_STEP_LABEL: trained[0]}
+    if steps > 1:
+        depths[trained_label(steps)] = trained[-1]
+
+    sets = functools.partial(neighbour_sets, K=K, ks=ks, radius=propagation.radius, dilation=propagation.dilation)
+    for label, (index, valid) in sets(depth).items():
         depths[best_label(label)] = best_step_depth(depth, gt, index, valid)
+    if steps > 1:  # each step re-chooses every set; XLA drops the ones a label does not use
+        insert = lambda d: propagation.insert_sparse(d, sparse)  # noqa: E731
+        for label in sets(depth):
+            choose = lambda d, label=label: sets(d)[label]  # noqa: E731
+            depths[greedy_label(label, steps)] = greedy_steps_depth(depth, gt, steps, choose, insert)
     return depths
 
 
@@ -93,21 +121,35 @@ def best_label(neighbour_set: str) -> str:
     return f"best step 1, {neighbour_set}"
 
 
-def row_labels(ks: tuple[int, ...]) -> list[str]:
-    """The rows of `reach_scores`, in table order: input, trained step, then the sets of `neighbour_sets`."""
+def trained_label(steps: int) -> str:
+    """The row label of the network's prediction, its last of `steps` steps."""
+    return f"trained, all {steps} steps (the prediction)"
+
+
+def greedy_label(neighbour_set: str, steps: int) -> str:
+    """The row label of a neighbour set's best step repeated `steps` times (`greedy_steps_depth`)."""
+    return f"greedy ideal {steps} steps, {neighbour_set}"
+
+
+def row_labels(ks: tuple[int, ...], steps: int = 1) -> list[str]:
+    """The rows of `reach_scores`, in table order: input, trained step 1, (the prediction,) the best step 1 of each
+    set of `neighbour_sets`, then (when steps > 1) the greedy `steps` steps of each set."""
     sets = [set_label(True, k) for k in ks] + [set_label(False, k) for k in ks] + [WINDOW_LABEL]
-    return [INPUT_LABEL, TRAINED_STEP_LABEL] + [best_label(label) for label in sets]
+    rows = [INPUT_LABEL, TRAINED_STEP_LABEL] + ([trained_label(steps)] if steps > 1 else [])
+    rows += [best_label(label) for label in sets]
+    return rows + ([greedy_label(label, steps) for label in sets] if steps > 1 else [])
 
 
 def reach_scores(model: nnx.Module, batches: Iterable[dict[str, np.ndarray]], protocol: Protocol,
                  band: EdgeBand, ks: tuple[int, ...]) -> dict[str, MetricAccumulator]:
-    """Scores of the propagation input, the trained first step and each set's best step over the batches.
+    """Scores of the rows of `row_labels` (the model's T steps) over the batches.
 
     model: a `DepthCompletionNet`; batches as `jaxdc.data.pipeline.make_eval_batches` yields them (rows with
     index -1 are padding and not scored); ks: the k of the 3-D and 2-D sets. Returns {row label: accumulator}.
     """
     graphdef, state = nnx.split(model)
-    scores = {label: MetricAccumulator(protocol, band) for label in row_labels(tuple(ks))}
+    labels = row_labels(tuple(ks), model.propagation.steps)
+    scores = {label: MetricAccumulator(protocol, band) for label in labels}
     for batch in batches:
         n = int(np.sum(np.asarray(batch["index"]) >= 0))
         inputs = (jnp.asarray(batch[key], jnp.float32) for key in ("rgb", "sparse", "K", "gt"))
@@ -124,8 +166,9 @@ def reach_markdown(record: dict[str, Any]) -> str:
     lines = [f"### Neighbour reach: {record['network']} on {record['data']} ({record['split']})", "",
              f"{record['num_images']} images, {record['sparsity']} sparse points; {record['edge_band']}. "
              "'best step 1' rows: the best depth any attention could write in one step with that neighbour "
-             "set (jaxdc/eval/reach.py); lower than the input = room for propagation to repair. The network "
-             f"propagates over the {record['own_set']} set.", "",
+             "set (jaxdc/eval/reach.py); lower than the input = room for propagation to repair. 'greedy ideal' "
+             "rows: that best step repeated, each from the last one's output (reached by some attention, not "
+             f"a bound). The network propagates over the {record['own_set']} set in {record['steps']} steps.", "",
              "| " + " | ".join(header) + " |", "|" + " --- |" + " ---: |" * len(REACH_METRICS)]
     for row in record["rows"]:  # metrics are in the protocol's units already (`jaxdc.eval.metrics`)
         cells = [f"{row['metrics'][name]:.4f}" if name in row["metrics"] else "–" for name in REACH_METRICS]

@@ -1,8 +1,10 @@
-"""`jaxdc reach`: how much of a trained network's D0 error one propagation step could repair, per neighbour set.
+"""`jaxdc reach`: how much of a trained network's D0 error propagation could repair, per neighbour set.
 
 For one checkpoint and one split it scores, over the split's images (the eval batches of `jaxdc eval`, same
-sparse draws): the propagation's input (D0 with the sparse points re-inserted), the trained first step, and for
-each neighbour set of `jaxdc.eval.reach` the best depth any attention could write in one step from that input.
+sparse draws): the propagation's input (D0 with the sparse points re-inserted), the trained first step, the
+network's prediction (its last of T steps), and for each neighbour set of `jaxdc.eval.reach` the best depth any
+attention could write in one step from that input, and that best step repeated T times (greedy, each from the
+last one's output: what T ideal steps reach).
 Writes `<out>/reach.json` (settings and every row's metrics) and `<out>/reach.md` (the table); refuses an
 `--out` that holds them unless `--overwrite`.
 """
@@ -57,6 +59,7 @@ def run_reach(checkpoint: str, data: str, out: str, ks: tuple[int, ...] | None =
         "network": net.label, "checkpoint": net.checkpoint, "data": os.fspath(data),
         "dataset": config.data.dataset, "split": split, "sparsity": sparsity, "ks": list(ks),
         "own_set": set_label(model_config.perception_3d, k),  # the one the network propagates over
+        "steps": model_config.propagation_steps,
         "window_radius": model_config.window_radius, "window_dilation": model_config.window_dilation,
         "protocol": dataclasses.asdict(protocol), "edge_band": band.describe(),
         "num_images": next(iter(scores.values())).count,

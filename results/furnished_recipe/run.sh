@@ -3,12 +3,13 @@
 # style: the same commands as results/synthetic_recipe/run.sh with `jaxdc synth --style furnished` (30 scenes x
 # 8 frames at 96x128, seed 0, 5 test scenes; validation: seed 1's 5 held-out scenes). Then each style's model
 # on the other style's scenes (the rooms model is the shipped jaxdc/pretrained/rooms.npz): evals/cross/;
-# validation-only variants (steps6, k16, logit_scale10; full_seed1 and no_3d_perception_seed1: seed 1); and
+# validation-only variants (steps6, k16, logit_scale10, no_smoothness, the gt_ceiling diagnostic; full_seed1/2 and
+# no_3d_perception_seed1/2: seeds 1 and 2); and
 # `jaxdc reach` of each run on the validation scenes.
 # The full run is the shipped jaxdc/pretrained/furnished.npz (exported from WORK/runs/full by `jaxdc export`).
 #   bash results/furnished_recipe/run.sh [WORK]     (default WORK = runs/furnished_recipe)
 # Run time on 2 idle cores: about a minute to render, ~17 min per run (steps6, k16, logit_scale10: ~30 min), a
-# minute per evaluation, 20 s per reach.
+# minute per evaluation, 40 s per reach.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 work="${1:-runs/furnished_recipe}"
@@ -39,8 +40,17 @@ variant logit_scale10 --set model.attention_logit_scale=10.0
 # recipe differ, the yardstick for the differences between the runs above, and a second pair for the ablation.
 variant full_seed1 --set seed=1
 variant no_3d_perception_seed1 --set model.perception_3d=False --set seed=1
-# Neighbour reach on the validation scenes: the best one propagation step could do from each run's D0.
-for name in full full_seed1 no_attention no_3d_perception no_3d_perception_seed1 k16 logit_scale10; do
+variant full_seed2 --set seed=2
+# After `jaxdc reach` showed that the attention makes ~5 % of the repair T ideal steps allow: without the
+# smoothness prior, which charges a sharp depth step more than a ramp (jaxdc.losses.smoothness_loss).
+variant no_smoothness --set loss.gamma_smoothness=0.0
+# A DIAGNOSTIC, not the method: trained on dense ground truth. Does the attention learn to repair edges when the
+# loss asks for it directly (a question of the self-supervised signal), or not even then (of the model)?
+variant gt_ceiling --set loss.supervision=gt_ceiling
+variant no_3d_perception_seed2 --set model.perception_3d=False --set seed=2
+# Neighbour reach on the validation scenes: the best one step, and T greedy steps, from each run's D0.
+for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perception_seed1 no_3d_perception_seed2 \
+    k16 logit_scale10 steps6 no_smoothness gt_ceiling; do
   [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 \
       --out "evals/reach/$name"
 done

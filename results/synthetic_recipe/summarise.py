@@ -17,8 +17,9 @@ import sys
 
 LINEAR, SCAFFOLD = "Linear interpolation", "Scaffold (the network's input interpolation)"
 # run.sh's runs; those after no_3d_perception are furnished-style variants, validation only
-RUNS = ("full", "no_attention", "no_3d_perception", "full_seed1", "no_3d_perception_seed1", "steps6", "k16",
-        "logit_scale10")
+RUNS = ("full", "no_attention", "no_3d_perception", "full_seed1", "no_3d_perception_seed1", "full_seed2",
+        "no_3d_perception_seed2", "steps6", "k16", "logit_scale10", "no_smoothness",
+        "gt_ceiling")
 
 
 def run_summary(record: dict) -> dict:
@@ -100,9 +101,9 @@ def cross_table(work: str) -> list[str]:
 
 
 def reach_table(work: str) -> list[str]:
-    """One row per evals/reach/<run> (`jaxdc reach`): edge-band MAE of the propagation's input, of the trained
-    first step and of the best first step over each neighbour set, and the share of its own set's possible
-    repair that the trained step makes."""
+    """Two tables over evals/reach/<run> (`jaxdc reach`), edge-band MAE: one step (the propagation's input, the
+    trained first step, the best first step over each neighbour set) and all T steps (the prediction, the best
+    step repeated T times over each set); each with the share of its own set's possible repair the network makes."""
     runs = [name for name in RUNS if os.path.isfile(os.path.join(work, "evals", "reach", name, "reach.json"))]
     if not runs:
         return []
@@ -111,22 +112,43 @@ def reach_table(work: str) -> list[str]:
         with open(os.path.join(work, "evals", "reach", name, "reach.json")) as f:
             records[name] = json.load(f)
     first = records[runs[0]]
-    sets = [row["depth"] for row in first["rows"][2:]]
-    lines = ["## Neighbour reach (`jaxdc reach`), edge band: what one propagation step does and could do", "",
+    labels = [row["depth"] for row in first["rows"]]
+    start_label, trained_label = labels[0], labels[1]
+    one_step = [label for label in labels if label.startswith("best step 1, ")]
+    lines = ["## Neighbour reach (`jaxdc reach`), edge band: what propagation does and could do", "",
              f"Edge MAE [m] on the {first['num_images']} images of `{first['data']}` (its {first['split']} split). "
-             "'best' = the best depth any attention could write in one step over that set; 'made' = (input - "
-             "trained step) / (input - best over the network's own set).", "",
-             "| run | own set | input | trained step 1 | made | " + " | ".join(sets) + " |",
-             "| --- | --- | ---: | ---: | ---: |" + " ---: |" * len(sets)]
+             "'best' = the best depth any attention could write in one step over that set; 'greedy' = that best "
+             "step repeated over the network's T steps (reached by some attention); 'made' = (input - the network's "
+             "depth) / (input - best or greedy over the network's own set).", "",
+             "| run | own set | input | trained step 1 | made | " + " | ".join(one_step) + " |",
+             "| --- | --- | ---: | ---: | ---: |" + " ---: |" * len(one_step)]
+    many = []
     for name, record in records.items():
         edge = {row["depth"]: row["metrics"]["edge_mae"] for row in record["rows"]}
-        labels = list(edge)
-        start, trained = edge[labels[0]], edge[labels[1]]
-        own = next(label for label in labels if label.endswith(record["own_set"]))
+        start, trained = edge[start_label], edge[trained_label]
+        own = next(label for label in one_step if label.endswith(record["own_set"]))
         made = (start - trained) / (start - edge[own])
         lines.append(f"| {name} | {record['own_set']} | {_f(start)} | {_f(trained)} | {made:.0%} | "
-                     + " | ".join(_f(edge[label]) if label in edge else "–" for label in sets) + " |")
-    return lines + [""]
+                     + " | ".join(_f(edge.get(label)) for label in one_step) + " |")
+        steps = record.get("steps", 1)
+        if steps > 1 and any(label.startswith("greedy ideal ") for label in edge):
+            greedy = [label.replace("best step 1", f"greedy ideal {steps} steps") for label in one_step]
+            prediction = next(label for label in edge if label.startswith("trained, all "))
+            own_greedy = own.replace("best step 1", f"greedy ideal {steps} steps")
+            made_all = (start - edge[prediction]) / (start - edge[own_greedy])
+            many.append((name, record["own_set"], steps, start, edge[prediction], made_all,
+                         [edge.get(label) for label in greedy]))
+    lines.append("")
+    if many:
+        sets = [label[len("best step 1, "):] for label in one_step]
+        lines += ["| run | own set | T | input | prediction (step T) | made | "
+                  + " | ".join(f"greedy, {label}" for label in sets) + " |",
+                  "| --- | --- | ---: | ---: | ---: | ---: |" + " ---: |" * len(sets)]
+        for name, own_set, steps, start, prediction, made_all, greedy in many:
+            lines.append(f"| {name} | {own_set} | {steps} | {_f(start)} | {_f(prediction)} | {made_all:.0%} | "
+                         + " | ".join(_f(value) for value in greedy) + " |")
+        lines.append("")
+    return lines
 
 
 def main(work: str) -> None:

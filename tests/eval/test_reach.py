@@ -8,8 +8,8 @@ from flax import nnx
 
 from jaxdc.cli import main
 from jaxdc.data.synth import render_dataset
-from jaxdc.eval.reach import INPUT_LABEL, TRAINED_STEP_LABEL, best_label, best_step_depth, neighbour_sets, \
-    row_labels
+from jaxdc.eval.reach import INPUT_LABEL, TRAINED_STEP_LABEL, best_label, best_step_depth, greedy_label, \
+    greedy_steps_depth, neighbour_sets, row_labels
 from jaxdc.model.config import ModelConfig
 from jaxdc.model.propagation import Propagation
 from jaxdc.pretrained import shipped_model_path
@@ -34,6 +34,41 @@ def test_best_step_is_the_true_depth_clipped_to_the_slot_depths(jit):
     # Control: without neighbours a step can only keep its own depth, so the bound is the input's error.
     none = jnp.zeros_like(both)
     np.testing.assert_allclose(best(depth, gt, index, none), depth, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("jit", [False, True])
+def test_greedy_steps_reach_what_one_step_cannot(jit):
+    # A chain: pixel 1 sees pixel 0, pixel 2 sees pixel 1 only. Depth 1 | 1.5 | 2, true depth 1 | 1 | 1: one step
+    # brings pixel 1 to 1 but pixel 2 only to 1.5 (its range is [1.5, 2]); the second step brings it to 1.
+    depth, gt = _row([1.0, 1.5, 2.0]), _row([1.0, 1.0, 1.0])
+    chain = (jnp.asarray([[[[0], [0], [1]]]], jnp.int32), jnp.ones((1, 1, 3, 1), bool))
+    greedy = jax.jit(greedy_steps_depth, static_argnums=(2, 3)) if jit else greedy_steps_depth
+    choose = lambda d: chain  # noqa: E731
+    np.testing.assert_allclose(greedy(depth, gt, 1, choose)[0, 0, :, 0], [1.0, 1.0, 1.5], rtol=0, atol=0)
+    np.testing.assert_allclose(greedy(depth, gt, 2, choose)[0, 0, :, 0], [1.0, 1.0, 1.0], rtol=0, atol=0)
+    # One greedy step is the best step; a pixel without ground truth keeps its depth.
+    np.testing.assert_allclose(greedy(depth, gt, 1, choose), best_step_depth(depth, gt, *chain), rtol=0, atol=0)
+    holes = gt.at[0, 0, 2, 0].set(0.0)
+    assert float(greedy(depth, holes, 2, choose)[0, 0, 2, 0]) == 2.0
+    # The re-inserted sparse value wins over the step, at every step (here pixel 1 measured at 1.2).
+    insert = lambda d: d.at[0, 0, 1, 0].set(1.2)  # noqa: E731
+    np.testing.assert_allclose(greedy_steps_depth(depth, gt, 2, choose, insert)[0, 0, :, 0], [1.0, 1.2, 1.2],
+                               rtol=0, atol=1e-7)
+
+
+def test_greedy_steps_re_choose_the_3d_sets_and_never_get_worse():
+    depth, gt, K = _scene(seed=2)
+    error = {}
+    for steps in (1, 2, 3):
+        choose = lambda d: neighbour_sets(d, K, (6,), 2)["3-D k=6"]  # noqa: E731
+        error[steps] = np.abs(np.asarray(greedy_steps_depth(depth, gt, steps, choose)) - np.asarray(gt))
+    assert np.all(error[2] <= error[1] + 1e-6) and np.all(error[3] <= error[2] + 1e-6)
+    # Control: the later steps do repair more somewhere, so "never worse" is not "the same".
+    assert np.sum(error[3]) < np.sum(error[1]) - 1e-2
+    # And re-choosing matters: the sets chosen once on the input give another result.
+    first = neighbour_sets(depth, K, (6,), 2)["3-D k=6"]
+    fixed = np.abs(np.asarray(greedy_steps_depth(depth, gt, 3, lambda d: first)) - np.asarray(gt))
+    assert not np.allclose(fixed, error[3])
 
 
 def _scene(seed=0, height=12, width=16):
@@ -82,13 +117,16 @@ def test_reach_command_scores_the_shipped_model_and_never_overwrites(tmp_path, c
     record = json.loads((out / "reach.json").read_text())
     assert record["checkpoint"] == "jaxdc/pretrained/furnished.npz" and record["ks"] == [8, 16]
     rows = {row["depth"]: row["metrics"] for row in record["rows"]}
-    assert list(rows) == row_labels((8, 16)) and record["num_images"] == 2
+    assert list(rows) == row_labels((8, 16), 3) and record["num_images"] == 2 and record["steps"] == 3
     # The shipped model propagates over the 3-D k=8 set, so its trained step cannot beat that set's bound.
     for metric in ("mae", "rmse"):
         assert rows[TRAINED_STEP_LABEL][metric] >= rows[best_label("3-D k=8")][metric] - 1e-6
         assert rows[best_label("window")][metric] <= min(rows[best_label(s)][metric]
                                                          for s in ("3-D k=8", "3-D k=16", "2-D k=8"))
         assert rows[best_label("window")][metric] < rows[INPUT_LABEL][metric]
+        # Three greedy steps over a set repair at least what its one best step does.
+        for name in ("3-D k=8", "2-D k=8", "window"):
+            assert rows[greedy_label(name, 3)][metric] <= rows[best_label(name)][metric] + 1e-6
     assert "| best step 1, window |" in (out / "reach.md").read_text()
     # A second run refuses to replace the files (exit 1, naming one), and replaces them with --overwrite.
     with pytest.raises(SystemExit) as refused:
