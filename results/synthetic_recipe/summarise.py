@@ -80,6 +80,31 @@ def component_table(runs: dict) -> list[str]:
     return lines
 
 
+SEED_PAIRS = (("full", "no_3d_perception"), ("full_seed1", "no_3d_perception_seed1"),
+              ("full_seed2", "no_3d_perception_seed2"))  # (full, 3-D ablation) of seeds 0, 1, 2
+
+
+def seed_table(runs: dict) -> list[str]:
+    """The full run and its 3-D ablation paired by seed, with the mean of each over the seeds measured."""
+    pairs = [(seed, pair) for seed, pair in enumerate(SEED_PAIRS) if all(name in runs for name in pair)]
+    if len(pairs) < 2:
+        return []
+    keys = ("rmse", "mae", "edge_rmse")
+    lines = ["## The full run and the 3-D ablation, paired by seed", "",
+             "| seed | run | RMSE | MAE | edge RMSE | prop. gain RMSE |", "| --- | --- | ---: | ---: | ---: | ---: |"]
+    for seed, pair in pairs:
+        for name in pair:
+            o = runs[name]["ours"]
+            lines.append(f"| {seed} | {name} | " + " | ".join(_f(o[k]) for k in keys)
+                         + f" | {runs[name]['gain_rmse']:.1%} |")
+    for column, label in enumerate(("full", "no_3d_perception")):
+        chosen = [runs[pair[column]] for _, pair in pairs]
+        means = [sum(r["ours"][k] for r in chosen) / len(chosen) for k in keys]
+        gain = sum(r["gain_rmse"] for r in chosen) / len(chosen)
+        lines.append(f"| mean of {len(chosen)} | {label} | " + " | ".join(_f(m) for m in means) + f" | {gain:.1%} |")
+    return lines + [""]
+
+
 def cross_table(work: str) -> list[str]:
     """One row per evals/cross/<name>: the network's MAE and RMSE against linear interpolation's."""
     folder = os.path.join(work, "evals", "cross")
@@ -166,6 +191,7 @@ def main(work: str) -> None:
         if split in summary:
             images = next(iter(summary[split].values()))["num_images"]
             lines += [f"## Components, {title}: {images} images", ""] + component_table(summary[split]) + [""]
+    lines += seed_table(summary.get("val", {}))
     lines += cross_table(work) + reach_table(work)
     with open(os.path.join(work, "summary.md"), "w") as f:
         f.write("\n".join(lines))
