@@ -27,6 +27,8 @@ def test_a_stop_signal_saves_the_pairs_done_and_a_rerun_finishes_the_table(tmp_p
                                       summary_only=False)
 
     solve = stage.PairSolver.solve
+    # What the handlers were before (SIG_IGN, not Python's default, under `nohup cmd &`): they must be put back.
+    handlers = [signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)]
     calls = {"n": 0}
 
     def signal_on_second_frame(self, i, js):
@@ -41,7 +43,7 @@ def test_a_stop_signal_saves_the_pairs_done_and_a_rerun_finishes_the_table(tmp_p
             run()
     assert stopped.value.exit_code == code
     assert len(PoseTable.load(out)) == 3  # frame 0's pair and frame 1's two
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers restored
+    assert [signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)] == handlers  # handlers restored
     assert run() == 0
     resumed = PoseTable.load(out)
     full = str(tmp_path / "full.npz")

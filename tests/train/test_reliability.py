@@ -246,6 +246,8 @@ def test_resume_refuses_a_changed_model_before_any_traceback(finished_run, datas
 
 @pytest.mark.parametrize("signum, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_stop_signal_saves_a_checkpoint_of_the_current_step(dataset_root, tmp_path, monkeypatch, signum, code):
+    # What the handlers were before (SIG_IGN, not Python's default, under `nohup cmd &`): they must be put back.
+    handlers = [signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)]
     workdir = str(tmp_path / "run")
     calls = {"n": 0}
 
@@ -261,7 +263,7 @@ def test_a_stop_signal_saves_a_checkpoint_of_the_current_step(dataset_root, tmp_
     assert stopped.value.exit_code == code
     assert sorted(os.listdir(os.path.join(workdir, "checkpoints"))) == ["3"]  # none before: only the stop saved
     assert [r["step"] for r in strict_json_lines(os.path.join(workdir, "metrics.jsonl"))] == [1, 2, 3]
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers restored
+    assert [signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)] == handlers  # handlers restored
 
 
 # --- a run gone non-finite -------------------------------------------------------------------------------
