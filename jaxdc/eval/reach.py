@@ -106,11 +106,12 @@ def _reach_depths(graphdef, state, rgb, sparse, K, gt, ks):
         depths[trained_label(steps)] = trained[-1]
 
     sets = functools.partial(neighbour_sets, K=K, ks=ks, radius=propagation.radius, dilation=propagation.dilation)
-    for label, (index, valid) in sets(depth).items():
+    on_input = sets(depth)
+    for label, (index, valid) in on_input.items():
         depths[best_label(label)] = best_step_depth(depth, gt, index, valid)
     if steps > 1:  # each step re-chooses every set; XLA drops the ones a label does not use
         insert = lambda d: propagation.insert_sparse(d, sparse)  # noqa: E731
-        for label in sets(depth):
+        for label in on_input:
             choose = lambda d, label=label: sets(d)[label]  # noqa: E731
             depths[greedy_label(label, steps)] = greedy_steps_depth(depth, gt, steps, choose, insert)
     return depths
@@ -131,10 +132,16 @@ def greedy_label(neighbour_set: str, steps: int) -> str:
     return f"greedy ideal {steps} steps, {neighbour_set}"
 
 
+def set_labels(ks: Iterable[int]) -> list[str]:
+    """The labels of the sets of `neighbour_sets`, in its order: 3-D and 2-D k nearest for each k, the window."""
+    ks = tuple(ks)
+    return [set_label(True, k) for k in ks] + [set_label(False, k) for k in ks] + [WINDOW_LABEL]
+
+
 def row_labels(ks: tuple[int, ...], steps: int = 1) -> list[str]:
     """The rows of `reach_scores`, in table order: input, trained step 1, (the prediction,) the best step 1 of each
     set of `neighbour_sets`, then (when steps > 1) the greedy `steps` steps of each set."""
-    sets = [set_label(True, k) for k in ks] + [set_label(False, k) for k in ks] + [WINDOW_LABEL]
+    sets = set_labels(ks)
     rows = [INPUT_LABEL, TRAINED_STEP_LABEL] + ([trained_label(steps)] if steps > 1 else [])
     rows += [best_label(label) for label in sets]
     return rows + ([greedy_label(label, steps) for label in sets] if steps > 1 else [])

@@ -15,6 +15,8 @@ import math
 import os
 import sys
 
+from jaxdc.eval.reach import INPUT_LABEL, TRAINED_STEP_LABEL, best_label, greedy_label, set_labels, trained_label
+
 LINEAR, SCAFFOLD = "Linear interpolation", "Scaffold (the network's input interpolation)"
 # run.sh's runs; those after no_3d_perception are furnished-style variants, validation only
 RUNS = ("full", "no_attention", "no_3d_perception", "full_seed1", "no_3d_perception_seed1", "full_seed2",
@@ -137,9 +139,8 @@ def reach_table(work: str) -> list[str]:
         with open(os.path.join(work, "evals", "reach", name, "reach.json")) as f:
             records[name] = json.load(f)
     first = records[runs[0]]
-    labels = [row["depth"] for row in first["rows"]]
-    start_label, trained_label = labels[0], labels[1]
-    one_step = [label for label in labels if label.startswith("best step 1, ")]
+    sets = set_labels(first["ks"])
+    one_step = [best_label(label) for label in sets]
     lines = ["## Neighbour reach (`jaxdc reach`), edge band: what propagation does and could do", "",
              f"Edge MAE [m] on the {first['num_images']} images of `{first['data']}` (its {first['split']} split). "
              "'best' = the best depth any attention could write in one step over that set; 'greedy' = that best "
@@ -150,22 +151,18 @@ def reach_table(work: str) -> list[str]:
     many = []
     for name, record in records.items():
         edge = {row["depth"]: row["metrics"]["edge_mae"] for row in record["rows"]}
-        start, trained = edge[start_label], edge[trained_label]
-        own = next(label for label in one_step if label.endswith(record["own_set"]))
-        made = (start - trained) / (start - edge[own])
+        start, trained = edge[INPUT_LABEL], edge[TRAINED_STEP_LABEL]
+        made = (start - trained) / (start - edge[best_label(record["own_set"])])
         lines.append(f"| {name} | {record['own_set']} | {_f(start)} | {_f(trained)} | {made:.0%} | "
                      + " | ".join(_f(edge.get(label)) for label in one_step) + " |")
         steps = record.get("steps", 1)
-        if steps > 1 and any(label.startswith("greedy ideal ") for label in edge):
-            greedy = [label.replace("best step 1", f"greedy ideal {steps} steps") for label in one_step]
-            prediction = next(label for label in edge if label.startswith("trained, all "))
-            own_greedy = own.replace("best step 1", f"greedy ideal {steps} steps")
-            made_all = (start - edge[prediction]) / (start - edge[own_greedy])
-            many.append((name, record["own_set"], steps, start, edge[prediction], made_all,
-                         [edge.get(label) for label in greedy]))
+        if steps > 1 and trained_label(steps) in edge:
+            prediction = edge[trained_label(steps)]
+            made_all = (start - prediction) / (start - edge[greedy_label(record["own_set"], steps)])
+            many.append((name, record["own_set"], steps, start, prediction, made_all,
+                         [edge.get(greedy_label(label, steps)) for label in sets]))
     lines.append("")
     if many:
-        sets = [label[len("best step 1, "):] for label in one_step]
         lines += ["| run | own set | T | input | prediction (step T) | made | "
                   + " | ".join(f"greedy, {label}" for label in sets) + " |",
                   "| --- | --- | ---: | ---: | ---: | ---: |" + " ---: |" * len(sets)]
