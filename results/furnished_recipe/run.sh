@@ -3,7 +3,7 @@
 # style: the same commands as results/synthetic_recipe/run.sh with `jaxdc synth --style furnished` (30 scenes x
 # 8 frames at 96x128, seed 0, 5 test scenes; validation: seed 1's 5 held-out scenes). Then each style's model
 # on the other style's scenes (the rooms model is the shipped jaxdc/pretrained/rooms.npz): evals/cross/;
-# validation-only variants (steps6, k16, logit_scale10, no_smoothness, the gt_ceiling diagnostic; full_seed1/2 and
+# validation-only variants (steps6, k16, logit_scale10, no_smoothness, the gt_ceiling diagnostic, no_d0_loss; full_seed1/2 and
 # no_3d_perception_seed1/2: seeds 1 and 2); and
 # `jaxdc reach` of each run on the validation scenes.
 # The full run is the shipped jaxdc/pretrained/furnished.npz (exported from WORK/runs/full by `jaxdc export`).
@@ -48,9 +48,12 @@ variant no_smoothness --set loss.gamma_smoothness=0.0
 # loss asks for it directly (a question of the self-supervised signal), or not even then (of the model)?
 variant gt_ceiling --set loss.supervision=gt_ceiling
 variant no_3d_perception_seed2 --set model.perception_3d=False --set seed=2
+# After gt_ceiling improved its D0 and not its propagation: without Eq. 12 on D0 (loss.d0_weight=0), so that every
+# gradient reaches the network through the propagation's outputs.
+variant no_d0_loss --set loss.d0_weight=0.0
 # Neighbour reach on the validation scenes: the best one step, and T greedy steps, from each run's D0.
 for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perception_seed1 no_3d_perception_seed2 \
-    k16 logit_scale10 steps6 no_smoothness gt_ceiling; do
+    k16 logit_scale10 steps6 no_smoothness gt_ceiling no_d0_loss; do
   [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 \
       --out "evals/reach/$name"
 done
