@@ -273,8 +273,8 @@ def counts_only(args: argparse.Namespace) -> int:
 
 def memory_markdown(results: list[dict]) -> str:
     """Memory per pixel across the size rows: constant per-pixel cost = linear growth (no N^2 tensor)."""
-    lines = ["| row | config | mode | H x W | peak RSS +MB | KB/pixel | XLA temp MB | KB/pixel (XLA) |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = ["| row | config | mode | H x W | peak RSS +MB | KB/pixel | XLA temp MB | KB/pixel (XLA) "
+             "| page faults / call |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in results:
         for mode, m in r.get("modes", {}).items():
             pixels, temp = r["height"] * r["width"], m["xla_temp_mb"]
@@ -282,7 +282,8 @@ def memory_markdown(results: list[dict]) -> str:
                          f"| {r['height']}x{r['width']} | {m['peak_rss_increase_mb']:.0f} "
                          f"| {1024 * m['peak_rss_increase_mb'] / pixels:.1f} "
                          f"| {'-' if temp is None else f'{temp:.0f}'} "
-                         f"| {'-' if temp is None else f'{1024 * temp / pixels:.1f}'} |")
+                         f"| {'-' if temp is None else f'{1024 * temp / pixels:.1f}'} "
+                         f"| {report.number(m.get('page_faults_per_call'), '.0f')} |")
     return "\n".join(lines)
 
 

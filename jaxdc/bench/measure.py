@@ -23,9 +23,21 @@ def _version(module_name: str) -> str | None:
         return None
 
 
+def _transparent_hugepages() -> str | None:
+    """The kernel's transparent-hugepage mode (the bracketed word of its sysfs setting), None off Linux."""
+    try:
+        with open("/sys/kernel/mm/transparent_hugepage/enabled") as f:
+            text = f.read()
+    except OSError:
+        return None
+    return text[text.index("[") + 1:text.index("]")] if "[" in text else text.strip()
+
+
 def machine_info(extra_modules: tuple[str, ...] = ()) -> dict:
     """CPU, core count, library versions (jax, flax, torch, numpy and `extra_modules`; None when absent), the
-    date and the load average, for every results file: other processes on shared cores inflate the times."""
+    date and the load average, for every results file: other processes on shared cores inflate the times. Also
+    the memory settings that change CPU times through page faults: GLIBC_TUNABLES (e.g. glibc.malloc.hugetlb=1)
+    and the transparent-hugepage mode."""
     import jax
 
     cpu = platform.processor() or platform.machine()
@@ -38,7 +50,8 @@ def machine_info(extra_modules: tuple[str, ...] = ()) -> dict:
     info = {"date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "host": platform.node(), "cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
             "jax": jax.__version__, "jax_backend": jax.default_backend(), "jax_device": str(jax.devices()[0]),
-            "load_average_at_start": load}
+            "load_average_at_start": load, "glibc_tunables": os.environ.get("GLIBC_TUNABLES"),
+            "transparent_hugepages": _transparent_hugepages()}
     for name in ("flax", "torch", "numpy") + tuple(extra_modules):
         info[name] = _version(name)
     return info
@@ -56,12 +69,32 @@ def timed(fn, repeats: int, warmup: int = 1) -> list[float]:
     return times
 
 
-def timed_with_memory(fn, repeats: int, warmup: int = 1) -> tuple[list[float], float]:
-    """`timed`, and the peak RSS increase (MB, `PeakRss`) during the warm-up calls, or during the timed calls
-    when warmup = 0. The sampling thread competes for the cores, so it stays out of timed calls when it can."""
+def timed_with_memory(fn, repeats: int, warmup: int = 1) -> tuple[list[float], float, float]:
+    """`timed`, the peak RSS increase (MB, `PeakRss`) during the warm-up calls, or during the timed calls
+    when warmup = 0, and the minor page faults per timed call (`minor_page_faults`). The sampling thread
+    competes for the cores, so it stays out of timed calls when it can."""
+    before = minor_page_faults()
     with PeakRss() as rss:
         sampled = timed(fn, warmup or repeats, warmup=0)
-    return (timed(fn, repeats, warmup=0) if warmup else sampled), rss.increase_mb
+    if not warmup:
+        return sampled, rss.increase_mb, (minor_page_faults() - before) / repeats
+    times, faults = timed_with_faults(fn, repeats, warmup=0)
+    return times, rss.increase_mb, faults
+
+
+def minor_page_faults() -> int:
+    """Page faults this process has taken that needed no disk read (ru_minflt): mostly first touches of newly
+    mapped memory, which the kernel must zero before handing over."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+
+
+def timed_with_faults(fn, repeats: int, warmup: int = 1) -> tuple[list[float], float]:
+    """`timed`, and the minor page faults per timed call (`minor_page_faults`, all threads of this process)."""
+    for _ in range(warmup):
+        fn()
+    before = minor_page_faults()
+    times = timed(fn, repeats, warmup=0)
+    return times, (minor_page_faults() - before) / repeats
 
 
 def max_rss_mb() -> float:
@@ -132,24 +165,34 @@ def matmul_peak(size: int = 1024, repeats: int = 5) -> dict:
 
 def memory_bandwidth(megabytes: int = 256, repeats: int = 5) -> dict:
     """Streaming memory bandwidth (GB/s) of JAX and torch (if installed): y = x + 1 over `megabytes` of float32,
-    which reads x and writes y once, 2 * megabytes moved per call. The bound of the roofline's bytes column.
+    which reads x and writes y once, 2 * megabytes moved per call. Both write into memory they already hold (JAX
+    a donated x, torch `out=`): that is the bound of the roofline's bytes column.
 
-    Returns {"megabytes", "bytes_per_call", "jax_gbps", ["torch_gbps"], "peak_gbps" (the larger)}.
+    JAX's fresh output is measured too: without donation each call writes a newly allocated buffer, and every
+    page of it is a page fault the first time it is touched (what XLA's temporaries cost per call on CPU).
+    Returns {"megabytes", "bytes_per_call", "jax_gbps", "jax_fresh_output_gbps", "fresh_output_faults_per_call",
+    ["torch_gbps"], "peak_gbps" (the larger of jax_gbps and torch_gbps)}.
     """
     import jax
     import jax.numpy as jnp
 
     elements = megabytes * 2 ** 20 // 4
     moved = 2.0 * 4 * elements
-    x = jnp.zeros((elements,), jnp.float32)
-    add_one = jax.jit(lambda a: a + 1.0)
+    add_one, add_one_in_place = jax.jit(lambda a: a + 1.0), jax.jit(lambda a: a + 1.0, donate_argnums=0)
+    x, held = jnp.zeros((elements,), jnp.float32), [jnp.zeros((elements,), jnp.float32)]
+
+    def in_place():
+        held[0] = add_one_in_place(held[0]).block_until_ready()
+
+    fresh, faults = timed_with_faults(lambda: add_one(x).block_until_ready(), repeats)
     result = {"megabytes": megabytes, "bytes_per_call": moved,
-              "jax_gbps": moved / float(np.median(timed(lambda: add_one(x).block_until_ready(), repeats))) / 1e9}
+              "jax_gbps": moved / float(np.median(timed(in_place, repeats))) / 1e9,
+              "jax_fresh_output_gbps": moved / float(np.median(fresh)) / 1e9, "fresh_output_faults_per_call": faults}
     try:
         import torch
         t, out = torch.zeros(elements), torch.empty(elements)
         result["torch_gbps"] = moved / float(np.median(timed(lambda: torch.add(t, 1.0, out=out), repeats))) / 1e9
     except ImportError:
         pass
-    result["peak_gbps"] = _best_rate(result, "_gbps")
+    result["peak_gbps"] = max(result["jax_gbps"], result.get("torch_gbps", 0.0))
     return result

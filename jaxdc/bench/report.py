@@ -33,7 +33,8 @@ def shape_text(result: dict) -> str:
     return f"{result.get('config', '-')} ({shape})"
 
 
-def _number(value, fmt: str) -> str:
+def number(value, fmt: str) -> str:
+    """value formatted with fmt, or "-" when absent (a field older results files or other rows lack)."""
     return "-" if value is None else format(value, fmt)
 
 
@@ -52,11 +53,11 @@ def case_markdown(results: list[dict], bounds: dict) -> str:
             remat = " (remat)" if r.get("remat") else ""
             gbps = m.get("gbps_achieved")
             rows.append(
-                f"{lead} | {mode}{remat} | {m['median_s']:.3f} | {_number(m['compile_s'], '.1f')} "
-                f"| {m['peak_rss_increase_mb']:.0f} | {_number(m['xla_temp_mb'], '.0f')} | {m['gflop']:.3g} "
+                f"{lead} | {mode}{remat} | {m['median_s']:.3f} | {number(m['compile_s'], '.1f')} "
+                f"| {m['peak_rss_increase_mb']:.0f} | {number(m['xla_temp_mb'], '.0f')} | {m['gflop']:.3g} "
                 f"| {m['gflops_achieved']:.1f} | {100 * m['gflops_achieved'] / bounds['peak_gflops']:.1f} "
-                f"| {_number(m.get('model_gb'), '.3g')} | {_number(gbps, '.1f')} "
-                f"| {_number(None if gbps is None else 100 * gbps / bounds['peak_gbps'], '.1f')} |")
+                f"| {number(m.get('model_gb'), '.3g')} | {number(gbps, '.1f')} "
+                f"| {number(None if gbps is None else 100 * gbps / bounds['peak_gbps'], '.1f')} |")
         for mode, why in r.get("skipped_modes", {}).items():
             rows.append(f"{lead} | {mode} | skipped: {why} |" + " |" * 9)
     return "\n".join(rows)
@@ -116,13 +117,19 @@ def machine_markdown(machine: dict, peak: dict, bandwidth: dict | None = None) -
     torch_peak = f", torch {peak['torch_gflops']:.0f}" if "torch_gflops" in peak else ""
     text = (f"Machine: {machine['cpu']}, {machine['cores']} cores, backend {machine['jax_backend']}; "
             f"jax {machine['jax']}, flax {machine['flax']}, torch {machine['torch']}, numpy {machine['numpy']}, "
-            f"Python {machine['python']}; {machine['date']}; load average at start {_load(machine)}.\n"
+            f"Python {machine['python']}; {machine['date']}; load average at start {_load(machine)}; "
+            f"GLIBC_TUNABLES {machine.get('glibc_tunables') or 'unset'}, transparent hugepages "
+            f"{machine.get('transparent_hugepages') or '-'}.\n"
             f"Float32 matmul peak ({peak['size']}^2): JAX {peak['jax_gflops']:.0f}{torch_peak} GFLOP/s "
             f"(the % matmul peak column uses {peak['peak_gflops']:.0f}).")
     if bandwidth:
         torch_bw = f", torch {bandwidth['torch_gbps']:.1f}" if "torch_gbps" in bandwidth else ""
-        text += (f"\nMemory bandwidth (y = x + 1 over {bandwidth['megabytes']} MB): JAX {bandwidth['jax_gbps']:.1f}"
-                 f"{torch_bw} GB/s (the % bandwidth column uses {bandwidth['peak_gbps']:.1f}).")
+        fresh = ("" if "jax_fresh_output_gbps" not in bandwidth else
+                 f"; JAX into a fresh output {bandwidth['jax_fresh_output_gbps']:.1f} GB/s, "
+                 f"{bandwidth['fresh_output_faults_per_call']:.0f} page faults per call")
+        text += (f"\nMemory bandwidth (y = x + 1 over {bandwidth['megabytes']} MB, into memory already held): JAX "
+                 f"{bandwidth['jax_gbps']:.1f}{torch_bw} GB/s (the % bandwidth column uses "
+                 f"{bandwidth['peak_gbps']:.1f}){fresh}.")
     return text
 
 

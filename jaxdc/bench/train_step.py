@@ -7,7 +7,7 @@ The step is `jaxdc.train.step.make_train_step` (forward, Eq. 12 on every propaga
 update, state donated) on a random batch of the config's shapes (rgb, 500 sparse points, K, J adjacent frames
 with small motions, valid poses). Compile time is measured separately (`lower(...).compile()`); then `steps`
 timed steps after one warm-up step; images/s = batch / median step time; peak RSS of the step is the sampled
-increase over the compiled state (`measure.timed_with_memory`).
+increase over the compiled state, with the page faults per step (`measure.timed_with_memory`).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from jaxdc.bench import measure
+from jaxdc.bench import measure, report
 from jaxdc.bench.worker import run_worker_subprocess
 from jaxdc.reference.scene import make_scene
 
@@ -62,19 +62,19 @@ def run_config(spec: dict) -> dict:
         state, metrics = compiled(state, batch)  # the old state is donated: always carry the new one
         jax.block_until_ready(metrics)
 
-    times, rss_increase_mb = measure.timed_with_memory(one_step, spec["steps"])
+    times, rss_increase_mb, faults = measure.timed_with_memory(one_step, spec["steps"])
     median = float(np.median(times))
     return {"config": spec["config"], "overrides": spec["overrides"], "batch_size": config.train.batch_size,
             "height": data.height, "width": data.width, "remat": config.model.remat, "compile_s": compile_s,
             "times_s": times, "median_step_s": median, "images_per_s": config.train.batch_size / median,
             "xla_temp_mb": memory.temp_size_in_bytes / 2 ** 20 if memory else None,
-            "peak_rss_increase_mb": rss_increase_mb, "max_rss_mb": measure.max_rss_mb(),
+            "peak_rss_increase_mb": rss_increase_mb, "page_faults_per_step": faults, "max_rss_mb": measure.max_rss_mb(),
             "model": config_to_dict(config)["model"]}
 
 
-def run_config_subprocess(spec: dict, timeout_s: float = 1800) -> dict:
-    """run_config in a fresh Python process."""
-    return run_worker_subprocess([sys.executable, "-m", "jaxdc.bench.train_step"], spec, timeout_s)
+def run_config_subprocess(spec: dict, timeout_s: float = 1800, env: dict[str, str | None] | None = None) -> dict:
+    """run_config in a fresh Python process (its environment changed by `env`: `worker.child_environment`)."""
+    return run_worker_subprocess([sys.executable, "-m", "jaxdc.bench.train_step"], spec, timeout_s, env)
 
 
 def _yes_no(flag) -> str:
@@ -84,16 +84,17 @@ def _yes_no(flag) -> str:
 def train_step_markdown(results: list[dict]) -> str:
     """One row per measured config: batch, size and remat stated beside images/s."""
     lines = ["| config | overrides | batch | H x W | remat | compile s | median step s | images/s | XLA temp MB "
-             "| peak RSS +MB |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "| peak RSS +MB | page faults / step |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in results:
         overrides = " ".join(r["overrides"]) or "-"
         if "error" in r:
-            lines.append(f"| {r['config']} | {overrides} | | | | failed: {r['error']} | | | | |")
+            lines.append(f"| {r['config']} | {overrides} | | | | failed: {r['error']} | | | | | |")
             continue
         temp = "-" if r["xla_temp_mb"] is None else f"{r['xla_temp_mb']:.0f}"
         lines.append(f"| {r['config']} | {overrides} | {r['batch_size']} | {r['height']}x{r['width']} "
                      f"| {_yes_no(r.get('remat'))} | {r['compile_s']:.1f} | {r['median_step_s']:.2f} "
-                     f"| {r['images_per_s']:.3g} | {temp} | {r['peak_rss_increase_mb']:.0f} |")
+                     f"| {r['images_per_s']:.3g} | {temp} | {r['peak_rss_increase_mb']:.0f} "
+                     f"| {report.number(r.get('page_faults_per_step'), '.0f')} |")
     return "\n".join(lines)
 
 

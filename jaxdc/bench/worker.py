@@ -7,8 +7,8 @@ memory): the case then comes back with an `error` field instead of results.
 
 Per mode a result holds the wall times of `repeats` calls after `warmup` (default 1) untimed calls and their
 median, mega-pixel-iterations per second (H * W * T / 1e6 / median), the JAX compile time (separately, never
-inside the timings), the peak resident memory above the level before them (`measure.timed_with_memory`),
-XLA's temporary buffer size for JAX, the FLOPs of the case's algorithm (`programs.program_flops`; GraphCSPN:
+inside the timings), the peak resident memory above the level before them and the page faults per timed call
+(`measure.timed_with_memory`), XLA's temporary buffer size for JAX, the FLOPs of the case's algorithm (`programs.program_flops`; GraphCSPN:
 torch's FlopCounterMode) with the GFLOP/s achieved, and the bytes the algorithm must move
 (`roofline.propagation_bytes`) with the GB/s that implies. The caller relates both to the bounds measured in
 its own run (matmul peak, memory bandwidth).
@@ -90,7 +90,7 @@ def run_case(case: dict) -> dict:
     for mode in case["modes"]:
         fn, compile_s, temp_mb = runners[mode]
         cuda_before = _cuda_reset_peak(case)
-        times, rss_increase_mb = measure.timed_with_memory(fn, case["repeats"], case.get("warmup", 1))
+        times, rss_increase_mb, faults = measure.timed_with_memory(fn, case["repeats"], case.get("warmup", 1))
         median = float(np.median(times))
         moved = None if case["impl"] == "graphcspn" else roofline.propagation_bytes(case, mode)
         result["modes"][mode] = {
@@ -99,7 +99,7 @@ def run_case(case: dict) -> dict:
             "gflops_achieved": flops[mode] / median / 1e9,
             "model_gb": None if moved is None else moved / 1e9,
             "gbps_achieved": None if moved is None else moved / median / 1e9,
-            "peak_rss_increase_mb": rss_increase_mb, "xla_temp_mb": temp_mb,
+            "peak_rss_increase_mb": rss_increase_mb, "xla_temp_mb": temp_mb, "page_faults_per_call": faults,
             "torch_cuda_peak_increase_mb": _cuda_peak_increase(case, cuda_before)}
     result["max_rss_mb"] = measure.max_rss_mb()  # whole process, compilation included
     return result
@@ -107,7 +107,8 @@ def run_case(case: dict) -> dict:
 
 def pool_rounds(rounds: list[dict]) -> dict:
     """One result from several `run_case` results of the same case (e.g. measured alternately with another
-    implementation): the timed calls pooled, medians and rates recomputed, memory the largest seen."""
+    implementation): the timed calls pooled, medians and rates recomputed, memory the largest seen, page faults
+    per call the median of the rounds'."""
     first = rounds[0]
     pixels_iterations = first["height"] * first["width"] * first["steps"]
     pooled = dict(first, modes={}, rounds=len(rounds))
@@ -118,6 +119,8 @@ def pool_rounds(rounds: list[dict]) -> dict:
         peaks = {key: max((e[key] for e in entries if e[key] is not None), default=None)
                  for key in ("peak_rss_increase_mb", "torch_cuda_peak_increase_mb")}
         gbps = None if entry.get("model_gb") is None else entry["model_gb"] / median
+        faults = [e["page_faults_per_call"] for e in entries if e.get("page_faults_per_call") is not None]
+        peaks["page_faults_per_call"] = float(np.median(faults)) if faults else None
         pooled["modes"][mode] = dict(entry, times_s=times, median_s=median, gflops_achieved=entry["gflop"] / median,
                                      gbps_achieved=gbps, mpix_iter_per_s=pixels_iterations / 1e6 / median, **peaks)
     return pooled
@@ -139,11 +142,27 @@ def _cuda_peak_increase(case: dict, before: float | None) -> float | None:
     return torch.cuda.max_memory_allocated() / 2 ** 20 - before
 
 
-def run_worker_subprocess(command: list[str], spec: dict, timeout_s: float) -> dict:
-    """Runs `command + [json(spec)]` in a fresh Python process and returns the last JSON line it prints, or the
-    spec with an `error` field (exit code and the last lines of its output, or the time-out)."""
+def child_environment(changes: dict[str, str | None] | None) -> dict[str, str] | None:
+    """This process's environment with `changes` applied (a value None removes the variable); None: unchanged."""
+    if not changes:
+        return None
+    env = dict(os.environ)
+    for name, value in changes.items():
+        if value is None:
+            env.pop(name, None)
+        else:
+            env[name] = value
+    return env
+
+
+def run_worker_subprocess(command: list[str], spec: dict, timeout_s: float,
+                          env: dict[str, str | None] | None = None) -> dict:
+    """Runs `command + [json(spec)]` in a fresh Python process (its environment changed by `env`, see
+    `child_environment`) and returns the last JSON line it prints, or the spec with an `error` field (exit code
+    and the last lines of its output, or the time-out)."""
     try:
-        done = subprocess.run(command + [json.dumps(spec)], capture_output=True, text=True, timeout=timeout_s)
+        done = subprocess.run(command + [json.dumps(spec)], capture_output=True, text=True, timeout=timeout_s,
+                              env=child_environment(env))
     except subprocess.TimeoutExpired:
         return dict(spec, error=f"timed out after {timeout_s:.0f} s")
     lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
@@ -153,9 +172,9 @@ def run_worker_subprocess(command: list[str], spec: dict, timeout_s: float) -> d
     return json.loads(lines[-1])
 
 
-def run_case_subprocess(case: dict, timeout_s: float = 1800) -> dict:
+def run_case_subprocess(case: dict, timeout_s: float = 1800, env: dict[str, str | None] | None = None) -> dict:
     """run_case in a fresh Python process (`run_worker_subprocess`)."""
-    return run_worker_subprocess([sys.executable, "-m", "jaxdc.bench", "--worker"], case, timeout_s)
+    return run_worker_subprocess([sys.executable, "-m", "jaxdc.bench", "--worker"], case, timeout_s, env)
 
 
 def worker_main(argv: list[str]) -> int:

@@ -1,5 +1,6 @@
 """Measurement helpers: the memory sampler, the timers, the bounds and the machine record."""
 
+import mmap
 import time
 
 import numpy as np
@@ -18,12 +19,32 @@ def test_timed_with_memory_samples_the_warm_up_calls_not_the_timed_ones():
             del block
         calls.append(1)
 
-    times, increase_mb = measure.timed_with_memory(fn, repeats=3, warmup=1)
+    times, increase_mb, _ = measure.timed_with_memory(fn, repeats=3, warmup=1)
     assert len(times) == 3 and len(calls) == 4
     assert increase_mb > 150
     calls.clear()
-    times, _ = measure.timed_with_memory(fn, repeats=2, warmup=0)
+    times, _, _ = measure.timed_with_memory(fn, repeats=2, warmup=0)
     assert len(times) == 2 and len(calls) == 2  # no warm-up: the timed calls are the sampled ones
+
+
+def test_page_faults_count_first_touches_of_new_memory():
+    pages = 16 * 2 ** 20 // 4096
+
+    def touch_fresh():  # a new 16 MB mapping, every page written once
+        with mmap.mmap(-1, 16 * 2 ** 20) as block:
+            np.frombuffer(block, np.uint8).fill(1)
+
+    held = np.zeros(16 * 2 ** 20, np.uint8)
+
+    def touch_held():  # the control: the same writes into memory already faulted in
+        held.fill(1)
+
+    _, fresh = measure.timed_with_faults(touch_fresh, repeats=3)
+    _, reused = measure.timed_with_faults(touch_held, repeats=3)
+    assert fresh > 0.9 * pages
+    assert reused < 0.05 * pages
+    _, _, per_call = measure.timed_with_memory(touch_fresh, repeats=2)
+    assert per_call > 0.9 * pages
 
 
 def test_bounds_report_rates_of_the_work_they_time():
@@ -31,8 +52,9 @@ def test_bounds_report_rates_of_the_work_they_time():
     assert peak["jax_gflops"] > 0 and peak["peak_gflops"] == max(v for k, v in peak.items() if k.endswith("_gflops"))
     bandwidth = measure.memory_bandwidth(megabytes=4, repeats=2)
     assert bandwidth["bytes_per_call"] == 2 * 4 * 2 ** 20  # x read once, y written once
-    assert bandwidth["jax_gbps"] > 0
-    assert bandwidth["peak_gbps"] == max(v for k, v in bandwidth.items() if k.endswith("_gbps"))
+    assert bandwidth["jax_gbps"] > 0 and bandwidth["jax_fresh_output_gbps"] > 0
+    assert bandwidth["fresh_output_faults_per_call"] >= 0
+    assert bandwidth["peak_gbps"] == max(bandwidth["jax_gbps"], bandwidth.get("torch_gbps", 0.0))
 
 
 def test_machine_info_records_versions_and_absent_modules():
@@ -40,6 +62,7 @@ def test_machine_info_records_versions_and_absent_modules():
     assert info["numpy"] == np.__version__
     assert info["a_module_that_is_not_installed"] is None
     assert info["cores"] >= 1 and info["jax"]
+    assert "glibc_tunables" in info and "transparent_hugepages" in info
 
 
 def test_timed_runs_warm_up_calls_untimed():

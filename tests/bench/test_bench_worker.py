@@ -66,19 +66,32 @@ def test_torch_factored_case_counts_the_flops_of_its_form(torch):
 
 
 def test_pool_rounds_pools_calls_and_recomputes_rates():
-    def measured(times, rss):
-        entry = {"times_s": times, "median_s": float(sorted(times)[len(times) // 2]), "gflop": 6.0,
+    def measured(times, rss, faults):
+        entry = {"page_faults_per_call": faults, "times_s": times, "median_s": float(sorted(times)[len(times) // 2]), "gflop": 6.0,
                  "gflops_achieved": 0.0, "mpix_iter_per_s": 0.0, "peak_rss_increase_mb": rss, "model_gb": 1.5,
                  "gbps_achieved": 0.0, "torch_cuda_peak_increase_mb": None, "compile_s": 1.0, "xla_temp_mb": 5.0}
         return {"impl": "jax", "height": 10, "width": 20, "steps": 3, "modes": {"forward": entry}}
 
-    pooled = worker.pool_rounds([measured([1.0, 3.0, 2.0], 10.0), measured([4.0, 6.0], 30.0)])
+    pooled = worker.pool_rounds([measured([1.0, 3.0, 2.0], 10.0, 100.0), measured([4.0, 6.0], 30.0, 300.0),
+                                 measured([3.0], 20.0, 120.0)])
     forward = pooled["modes"]["forward"]
-    assert pooled["rounds"] == 2
-    assert forward["times_s"] == [1.0, 3.0, 2.0, 4.0, 6.0]
+    assert pooled["rounds"] == 3
+    assert forward["times_s"] == [1.0, 3.0, 2.0, 4.0, 6.0, 3.0]
     assert forward["median_s"] == 3.0
     assert forward["gflops_achieved"] == pytest.approx(2.0)
     assert forward["gbps_achieved"] == pytest.approx(0.5)
     assert forward["mpix_iter_per_s"] == pytest.approx(10 * 20 * 3 / 1e6 / 3.0)
     assert forward["peak_rss_increase_mb"] == 30.0
     assert forward["torch_cuda_peak_increase_mb"] is None
+    assert forward["page_faults_per_call"] == 120.0  # the median round's, not the first's
+
+
+def test_worker_subprocess_environment_sets_and_removes_variables(monkeypatch):
+    monkeypatch.setenv("JAXDC_TEST_INHERITED", "parent")
+    monkeypatch.setenv("JAXDC_TEST_REMOVED", "parent")
+    show = [sys.executable, "-c", "import json, os; print(json.dumps({k: os.environ.get(k) for k in "
+            "('JAXDC_TEST_INHERITED', 'JAXDC_TEST_REMOVED', 'JAXDC_TEST_SET')}))"]
+    changed = worker.run_worker_subprocess(show, {}, 60, env={"JAXDC_TEST_REMOVED": None, "JAXDC_TEST_SET": "child"})
+    assert changed == {"JAXDC_TEST_INHERITED": "parent", "JAXDC_TEST_REMOVED": None, "JAXDC_TEST_SET": "child"}
+    unchanged = worker.run_worker_subprocess(show, {}, 60)
+    assert unchanged == {"JAXDC_TEST_INHERITED": "parent", "JAXDC_TEST_REMOVED": "parent", "JAXDC_TEST_SET": None}
