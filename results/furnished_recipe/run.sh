@@ -3,12 +3,12 @@
 # style: the same commands as results/synthetic_recipe/run.sh with `jaxdc synth --style furnished` (30 scenes x
 # 8 frames at 96x128, seed 0, 5 test scenes; validation: seed 1's 5 held-out scenes). Then each style's model
 # on the other style's scenes (the rooms model is the shipped jaxdc/pretrained/rooms.npz): evals/cross/;
-# validation-only variants (steps6, k16, logit_scale10, no_smoothness, the gt_ceiling diagnostic, no_d0_loss; full_seed1/2 and
-# no_3d_perception_seed1/2: seeds 1 and 2); and
-# `jaxdc reach` of each run on the validation scenes.
+# validation-only variants (steps6, k16, logit_scale10, no_smoothness, the gt_ceiling diagnostic, no_d0_loss,
+# mlp32x3; full_seed1/2 and no_3d_perception_seed1/2: seeds 1 and 2); and `jaxdc reach` of each run on the
+# validation scenes.
 # The full run is the shipped jaxdc/pretrained/furnished.npz (exported from WORK/runs/full by `jaxdc export`).
 #   bash results/furnished_recipe/run.sh [WORK]     (default WORK = runs/furnished_recipe)
-# Run time on 2 idle cores: about a minute to render, ~17 min per run (steps6, k16, logit_scale10: ~30 min), a
+# Run time on 2 idle cores: about a minute to render, ~17 min per run (steps6, k16, logit_scale10, mlp32x3: ~30 min), a
 # minute per evaluation, 40 s per reach.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
@@ -51,9 +51,12 @@ variant no_3d_perception_seed2 --set model.perception_3d=False --set seed=2
 # After gt_ceiling improved its D0 and not its propagation: without Eq. 12 on D0 (loss.d0_weight=0), so that every
 # gradient reaches the network through the propagation's outputs.
 variant no_d0_loss --set loss.d0_weight=0.0
+# And wider propagation MLPs (psi and phi: 3 layers of 32 instead of 2 of 16), in case psi is too small to tell
+# which neighbour lies on the right surface.
+variant mlp32x3 --set model.mlp_hidden=32 --set model.mlp_layers=3
 # Neighbour reach on the validation scenes: the best one step, and T greedy steps, from each run's D0.
 for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perception_seed1 no_3d_perception_seed2 \
-    k16 logit_scale10 steps6 no_smoothness gt_ceiling no_d0_loss; do
+    k16 logit_scale10 steps6 no_smoothness gt_ceiling no_d0_loss mlp32x3; do
   [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 \
       --out "evals/reach/$name"
 done

@@ -21,7 +21,7 @@ LINEAR, SCAFFOLD = "Linear interpolation", "Scaffold (the network's input interp
 # run.sh's runs; those after no_3d_perception are furnished-style variants, validation only
 RUNS = ("full", "no_attention", "no_3d_perception", "full_seed1", "no_3d_perception_seed1", "full_seed2",
         "no_3d_perception_seed2", "steps6", "k16", "logit_scale10", "no_smoothness",
-        "gt_ceiling", "no_d0_loss")
+        "gt_ceiling", "no_d0_loss", "mlp32x3")
 
 
 def run_summary(record: dict) -> dict:
