@@ -30,6 +30,7 @@ from jaxdc.bench.worker import pool_rounds, run_case_subprocess
 
 SETTINGS = {"default": {"GLIBC_TUNABLES": None}, "hugetlb": {"GLIBC_TUNABLES": "glibc.malloc.hugetlb=1"}}
 TRAIN_CONFIG = "synthetic"
+JAX_ROW, GRAPHCSPN_ROW = "jax factored, nyu", "GraphCSPN Graph_Prop"  # program names, as in the tables
 
 
 def parse(argv: list[str] | None) -> argparse.Namespace:
@@ -40,11 +41,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args(argv)
-    if args.graphcspn is not None:
-        try:
-            graphcspn.source_file(args.graphcspn)
-        except ValueError as e:
-            parser.error(str(e))
+    graphcspn.check_argument(parser, args.graphcspn)
     if args.quick:
         args.rounds, args.graphcspn = 1, None
     return args
@@ -54,10 +51,10 @@ def programs_measured(args: argparse.Namespace) -> dict[str, tuple[str, dict]]:
     """name -> (kind "case" or "train", spec) of every program, in the order of each round."""
     height, width = (48, 64) if args.quick else graphcspn.SIZE
     common = dict(height=height, width=width, repeats=2 if args.quick else 3, warmup=1, modes=list(programs.MODES))
-    measured = {"jax factored, nyu": ("case", dict(programs.config_propagation("nyu"), **common, impl="jax",
+    measured = {JAX_ROW: ("case", dict(programs.config_propagation("nyu"), **common, impl="jax",
                                                    form="factored"))}
     if args.graphcspn:
-        measured["GraphCSPN Graph_Prop"] = ("case", dict(common, impl="graphcspn", steps=1, config="graphcspn",
+        measured[GRAPHCSPN_ROW] = ("case", dict(common, impl="graphcspn", steps=1, config="graphcspn",
                                                          path=os.path.abspath(args.graphcspn)))
     overrides = ["data.height=48", "data.width=64"] if args.quick else []
     measured[f"train step, {TRAIN_CONFIG}"] = ("train", {"config": TRAIN_CONFIG, "overrides": overrides,
@@ -123,13 +120,13 @@ def render(data: dict) -> str:
     for name, mode, default, huge in _rows(results):
         lines.append(f"| {name} | {mode} | {default['median_s']:.3f} | {huge['median_s']:.3f} "
                      f"| {default['median_s'] / huge['median_s']:.2f}x | {default['faults']:.0f} | {huge['faults']:.0f} |")
-    if "GraphCSPN Graph_Prop" in results["default"]:
+    if GRAPHCSPN_ROW in results["default"]:
         lines += ["", "GraphCSPN / JAX factored (nyu config), under the same setting on both sides (> 1: ours is "
                   "faster; another method at its own settings, FLOPs in propagation_graphcspn.md):", "",
                   "| mode | default | hugetlb |", "| --- | ---: | ---: |"]
         for mode in programs.MODES:
-            ratios = [results[s]["GraphCSPN Graph_Prop"]["modes"][mode]["median_s"]
-                      / results[s]["jax factored, nyu"]["modes"][mode]["median_s"] for s in SETTINGS]
+            ratios = [results[s][GRAPHCSPN_ROW]["modes"][mode]["median_s"]
+                      / results[s][JAX_ROW]["modes"][mode]["median_s"] for s in SETTINGS]
             lines.append(f"| {mode} | {ratios[0]:.2f}x | {ratios[1]:.2f}x |")
     return "\n".join(lines) + "\n"
 

@@ -89,11 +89,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     unknown = [row for row in args.rows.split(",") if row and row not in ROW_NAMES]
     if unknown:
         parser.error(f"--rows: unknown {', '.join(unknown)} (of {', '.join(ROW_NAMES)})")
-    if args.graphcspn is not None:
-        try:
-            graphcspn.source_file(args.graphcspn)
-        except ValueError as e:
-            parser.error(str(e))
+    graphcspn.check_argument(parser, args.graphcspn)
     try:
         args.sizes = None if args.sizes is None else [_size(s) for s in args.sizes.split(",") if s]
     except ValueError:

@@ -35,6 +35,15 @@ def source_file(path: str) -> str:
     return candidate
 
 
+def check_argument(parser, path: str | None) -> None:
+    """A script's `--graphcspn PATH` checked at parse time: argparse's error (exit 2) when PATH has no module."""
+    if path is not None:
+        try:
+            source_file(path)
+        except ValueError as e:
+            parser.error(str(e))
+
+
 def load_module(path: str):
     """A `Graph_Prop()` instance from the checkout at `path` (see `source_file`); ValueError when it has none."""
     file = source_file(path)
