@@ -5,10 +5,11 @@ and starts for `jaxdc train --init`.
                     points, hand-held camera): the default, the closer of the two to real indoor frames
     rooms.npz       trained on the `rooms` scenes (large planes, exact sparse points): the demo's data
 
-Both are `configs/synthetic.py` trained for 1200 steps, seed 0, on 25 scenes x 8 frames at 96x128 of their
-style (results/furnished_recipe, results/synthetic_recipe). Each is a model file (`jaxdc.train.model_file`:
-the variables, the Config, a checksum and the provenance: the commands that trained and exported it). What
-they saw, how accurate they are and their limits: docs/pretrained.md.
+Both are `configs/synthetic.py`, seed 0, trained on 25 scenes x 8 frames at 96x128 of their style: rooms as
+written (1200 steps, results/synthetic_recipe), furnished for 3000 steps (results/furnished_recipe, its run
+long3000). Each is a model file (`jaxdc.train.model_file`: the variables, the Config, a checksum and the
+provenance: the commands that trained and exported it). What they saw, how accurate they are and their limits:
+docs/pretrained.md.
 """
 
 from __future__ import annotations

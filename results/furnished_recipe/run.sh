@@ -4,12 +4,13 @@
 # 8 frames at 96x128, seed 0, 5 test scenes; validation: seed 1's 5 held-out scenes). Then each style's model
 # on the other style's scenes (the rooms model is the shipped jaxdc/pretrained/rooms.npz): evals/cross/;
 # validation-only variants (steps6, k16, logit_scale10, no_smoothness, the gt_ceiling diagnostic, no_d0_loss,
-# mlp32x3; full_seed1/2 and no_3d_perception_seed1/2: seeds 1 and 2); and `jaxdc reach` of each run on the
+# mlp32x3; full_seed1/2 and no_3d_perception_seed1/2: seeds 1 and 2); long3000 and its 3-D ablation
+# no_3d_perception_long3000 (3000 steps), also on the test scenes; and `jaxdc reach` of each run on the
 # validation scenes.
-# The full run is the shipped jaxdc/pretrained/furnished.npz (exported from WORK/runs/full by `jaxdc export`).
+# long3000 is the shipped jaxdc/pretrained/furnished.npz (exported from WORK/runs/long3000 by `jaxdc export`).
 #   bash results/furnished_recipe/run.sh [WORK]     (default WORK = runs/furnished_recipe)
-# Run time on 2 idle cores: about a minute to render, ~17 min per run (steps6, k16, logit_scale10, mlp32x3: ~30 min), a
-# minute per evaluation, 40 s per reach.
+# Run time on 2 idle cores: about a minute to render, ~17 min per run (steps6, k16, logit_scale10, mlp32x3:
+# ~30 min; the 3000-step runs about an hour), a minute per evaluation, 40 s per reach.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 work="${1:-runs/furnished_recipe}"
@@ -54,9 +55,21 @@ variant no_d0_loss --set loss.d0_weight=0.0
 # And wider propagation MLPs (psi and phi: 3 layers of 32 instead of 2 of 16), in case psi is too small to tell
 # which neighbour lies on the right surface.
 variant mlp32x3 --set model.mlp_hidden=32 --set model.mlp_layers=3
+# Longer training: 3000 steps instead of 1200, the learning rate halved once at step 1875 (the recipe's 750 of 1200,
+# scaled), in case 1200 steps stop before the attention learns.
+variant long3000 --set train.num_steps=3000 --set train.lr_halving_steps=1875
+# The one variant better than every seed of the full run on the validation scenes (RMSE 0.6035 against
+# 0.6162-0.6392), so reported once on the test scenes, with the learning targets (summary.md), beside its 3-D
+# ablation trained as long.
+variant no_3d_perception_long3000 --set model.perception_3d=False --set train.num_steps=3000 \
+    --set train.lr_halving_steps=1875
+for name in long3000 no_3d_perception_long3000; do
+  [ -f "evals/test/$name/results.json" ] || jaxdc eval --checkpoint "runs/$name" --data data --out "evals/test/$name"
+done
 # Neighbour reach on the validation scenes: the best one step, and T greedy steps, from each run's D0.
 for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perception_seed1 no_3d_perception_seed2 \
-    k16 logit_scale10 steps6 no_smoothness gt_ceiling no_d0_loss mlp32x3; do
+    k16 logit_scale10 steps6 no_smoothness gt_ceiling no_d0_loss mlp32x3 long3000 \
+    no_3d_perception_long3000; do
   [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 \
       --out "evals/reach/$name"
 done

@@ -1,11 +1,12 @@
 """Collects the synthetic recipe's `jaxdc eval` results into summary.md and summary.json (run.sh calls it).
 
 Usage: python summarise.py WORK_DIR   (WORK_DIR/evals/{test,val}/<run>/results.json for every run of run.sh)
-Writes the learning targets read on the test scenes (the full run), and per split the component table: each run's
-Ours and D0 rows overall, in the edge band and in the rest, the propagation's gain over D0, and the attention
-diagnostics of its first and last step; and, where WORK_DIR/evals/cross/<name>/results.json exist (a model on
-another style's scenes, results/furnished_recipe/run.sh), one row per such evaluation against linear interpolation;
-and where WORK_DIR/evals/reach/<run>/reach.json exist (`jaxdc reach`), the neighbour-reach table.
+Writes the learning targets read on the test scenes (the full run, and long3000 where it was evaluated there), and
+per split the component table: each run's Ours and D0 rows overall, in the edge band and in the rest, the
+propagation's gain over D0, and the attention diagnostics of its first and last step; and, where
+WORK_DIR/evals/cross/<name>/results.json exist (a model on another style's scenes, results/furnished_recipe/run.sh),
+one row per such evaluation against linear interpolation; and where WORK_DIR/evals/reach/<run>/reach.json exist
+(`jaxdc reach`), the neighbour-reach table.
 """
 
 from __future__ import annotations
@@ -18,10 +19,13 @@ import sys
 from jaxdc.eval.reach import INPUT_LABEL, TRAINED_STEP_LABEL, best_label, greedy_label, set_labels, trained_label
 
 LINEAR, SCAFFOLD = "Linear interpolation", "Scaffold (the network's input interpolation)"
-# run.sh's runs; those after no_3d_perception are furnished-style variants, validation only
+# run.sh's runs; those after no_3d_perception are furnished-style variants, validation only but for the last two
 RUNS = ("full", "no_attention", "no_3d_perception", "full_seed1", "no_3d_perception_seed1", "full_seed2",
         "no_3d_perception_seed2", "steps6", "k16", "logit_scale10", "no_smoothness",
-        "gt_ceiling", "no_d0_loss", "mlp32x3")
+        "gt_ceiling", "no_d0_loss", "mlp32x3", "long3000", "no_3d_perception_long3000")
+# The runs whose test evaluation is read against the learning targets, each with its 3-D ablation: the recipe,
+# and the one change of it chosen on the validation scenes (training length, furnished style).
+TARGET_RUNS = {"full": "no_3d_perception", "long3000": "no_3d_perception_long3000"}
 
 
 def run_summary(record: dict) -> dict:
@@ -44,8 +48,9 @@ def _f(value, digits=4) -> str:
     return "–" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
 
 
-def targets_table(full: dict) -> list[str]:
-    """The learning targets, each with the full run's measurement on the test scenes and whether it is met."""
+def targets_table(full: dict, ablation: dict | None = None) -> list[str]:
+    """The learning targets, each with a run's measurement on the test scenes and whether it is met; with its 3-D
+    ablation's summary (`ablation`), also whether 3-D perception beats it in the edge band."""
     o = full["ours"]
     checks = [
         ("Ours RMSE ≤ 0.85 × linear RMSE", f"{full['rmse_vs_linear']:.3f} × ({_f(o['rmse'])} vs "
@@ -57,6 +62,10 @@ def targets_table(full: dict) -> list[str]:
         ("propagation ≥ 5 % better than D0 in the edge band (RMSE)", f"{full['gain_edge_rmse']:.1%}",
          full["gain_edge_rmse"] >= 0.05),
     ]
+    if ablation is not None:
+        without = ablation["ours"]["edge_rmse"]
+        checks.append(("3-D perception better than without it, edge band (RMSE)",
+                       f"{_f(o['edge_rmse'])} vs {_f(without)} without it", o["edge_rmse"] < without))
     lines = ["| target | measured (test scenes) | met |", "| --- | --- | --- |"]
     lines += [f"| {name} | {value} | {'yes' if met else '**no**'} |" for name, value, met in checks]
     return lines
@@ -182,8 +191,10 @@ def main(work: str) -> None:
                 with open(path) as f:
                     summary.setdefault(split, {})[name] = run_summary(json.load(f))
     lines = []
-    if "full" in summary.get("test", {}):
-        lines += ["## Targets (full run, test scenes)", ""] + targets_table(summary["test"]["full"]) + [""]
+    test = summary.get("test", {})
+    for name, ablation in TARGET_RUNS.items():
+        if name in test:
+            lines += [f"## Targets ({name} run, test scenes)", ""] + targets_table(test[name], test.get(ablation)) + [""]
     for split, title in (("test", "test scenes (reported)"), ("val", "validation scenes (where choices are made)")):
         if split in summary:
             images = next(iter(summary[split].values()))["num_images"]
