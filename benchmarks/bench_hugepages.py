@@ -52,10 +52,10 @@ def programs_measured(args: argparse.Namespace) -> dict[str, tuple[str, dict]]:
     height, width = (48, 64) if args.quick else graphcspn.SIZE
     common = dict(height=height, width=width, repeats=2 if args.quick else 3, warmup=1, modes=list(programs.MODES))
     measured = {JAX_ROW: ("case", dict(programs.config_propagation("nyu"), **common, impl="jax",
-                                                   form="factored"))}
+                                       form="factored"))}
     if args.graphcspn:
         measured[GRAPHCSPN_ROW] = ("case", dict(common, impl="graphcspn", steps=1, config="graphcspn",
-                                                         path=os.path.abspath(args.graphcspn)))
+                                                path=os.path.abspath(args.graphcspn)))
     overrides = ["data.height=48", "data.width=64"] if args.quick else []
     measured[f"train step, {TRAIN_CONFIG}"] = ("train", {"config": TRAIN_CONFIG, "overrides": overrides,
                                                          "steps": 2 if args.quick else 4})

@@ -48,19 +48,19 @@ def _f(value, digits=4) -> str:
     return "–" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
 
 
-def targets_table(full: dict, ablation: dict | None = None) -> list[str]:
-    """The learning targets, each with a run's measurement on the test scenes and whether it is met; with its 3-D
+def targets_table(run: dict, ablation: dict | None = None) -> list[str]:
+    """The learning targets, each with the run's measurement on the test scenes and whether it is met; with its 3-D
     ablation's summary (`ablation`), also whether 3-D perception beats it in the edge band."""
-    o = full["ours"]
+    o = run["ours"]
     checks = [
-        ("Ours RMSE ≤ 0.85 × linear RMSE", f"{full['rmse_vs_linear']:.3f} × ({_f(o['rmse'])} vs "
-         f"{_f(full['linear']['rmse'])})", full["rmse_vs_linear"] <= 0.85),
-        ("Ours MAE ≤ linear MAE", f"{_f(o['mae'])} vs {_f(full['linear']['mae'])}", o["mae"] <= full["linear"]["mae"]),
-        ("Ours MAE ≤ scaffold MAE", f"{_f(o['mae'])} vs {_f(full['scaffold']['mae'])}",
-         o["mae"] <= full["scaffold"]["mae"]),
-        ("propagation ≥ 3 % better than D0 (RMSE)", f"{full['gain_rmse']:.1%}", full["gain_rmse"] >= 0.03),
-        ("propagation ≥ 5 % better than D0 in the edge band (RMSE)", f"{full['gain_edge_rmse']:.1%}",
-         full["gain_edge_rmse"] >= 0.05),
+        ("Ours RMSE ≤ 0.85 × linear RMSE", f"{run['rmse_vs_linear']:.3f} × ({_f(o['rmse'])} vs "
+         f"{_f(run['linear']['rmse'])})", run["rmse_vs_linear"] <= 0.85),
+        ("Ours MAE ≤ linear MAE", f"{_f(o['mae'])} vs {_f(run['linear']['mae'])}", o["mae"] <= run["linear"]["mae"]),
+        ("Ours MAE ≤ scaffold MAE", f"{_f(o['mae'])} vs {_f(run['scaffold']['mae'])}",
+         o["mae"] <= run["scaffold"]["mae"]),
+        ("propagation ≥ 3 % better than D0 (RMSE)", f"{run['gain_rmse']:.1%}", run["gain_rmse"] >= 0.03),
+        ("propagation ≥ 5 % better than D0 in the edge band (RMSE)", f"{run['gain_edge_rmse']:.1%}",
+         run["gain_edge_rmse"] >= 0.05),
     ]
     if ablation is not None:
         without = ablation["ours"]["edge_rmse"]
