@@ -4,13 +4,13 @@
 # 8 frames at 96x128, seed 0, 5 test scenes; validation: seed 1's 5 held-out scenes). Then each style's model
 # on the other style's scenes (the rooms model is the shipped jaxdc/pretrained/rooms.npz): evals/cross/;
 # validation-only variants (steps6, k16, logit_scale10, no_smoothness, the gt_ceiling diagnostic, no_d0_loss,
-# mlp32x3; full_seed1/2 and no_3d_perception_seed1/2: seeds 1 and 2); long3000 and its 3-D ablation
-# no_3d_perception_long3000 (3000 steps), also on the test scenes; and `jaxdc reach` of each run on the
-# validation scenes.
+# mlp32x3; full_seed1/2 and no_3d_perception_seed1/2: seeds 1 and 2; scenes100_long3000: 100 training scenes);
+# long3000 and its ablations no_3d_perception_long3000 and no_attention_long3000 (3000 steps), also on the test
+# scenes; and `jaxdc reach` of each run on the validation scenes.
 # long3000 is the shipped jaxdc/pretrained/furnished.npz (exported from WORK/runs/long3000 by `jaxdc export`).
 #   bash results/furnished_recipe/run.sh [WORK]     (default WORK = runs/furnished_recipe)
-# Run time on 2 idle cores: about a minute to render, ~17 min per run (steps6, k16, logit_scale10, mlp32x3:
-# ~30 min; the 3000-step runs about an hour), a minute per evaluation, 40 s per reach.
+# Run time on 2 idle cores: about a minute to render (100 scenes: 2.5 min), ~17 min per run (steps6, k16,
+# logit_scale10, mlp32x3: ~30 min; the 3000-step runs about an hour), a minute per evaluation, 40 s per reach.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 work="${1:-runs/furnished_recipe}"
@@ -63,13 +63,21 @@ variant long3000 --set train.num_steps=3000 --set train.lr_halving_steps=1875
 # ablation trained as long.
 variant no_3d_perception_long3000 --set model.perception_3d=False --set train.num_steps=3000 \
     --set train.lr_halving_steps=1875
-for name in long3000 no_3d_perception_long3000; do
+# And its attention ablation trained as long, the component ablation of the adopted length complete.
+variant no_attention_long3000 --set model.attention=False --set train.num_steps=3000 --set train.lr_halving_steps=1875
+for name in long3000 no_3d_perception_long3000 no_attention_long3000; do
   [ -f "evals/test/$name/results.json" ] || jaxdc eval --checkpoint "runs/$name" --data data --out "evals/test/$name"
 done
+# A larger training size at the long3000 schedule: 100 scenes of seed 2 (800 images; disjoint from seed 0's test
+# scenes and seed 1's validation scenes) instead of 25 (200 images). Validation only, not adopted.
+[ -d more ] || jaxdc synth --style furnished --out more --scenes 100 --frames 8 --height 96 --width 128 --seed 2 \
+    --test-scenes 0
+[ -f more/poses_train.npz ] || jaxdc poses --data more --split train --workers 2
+variant scenes100_long3000 --set data.root=more --set train.num_steps=3000 --set train.lr_halving_steps=1875
 # Neighbour reach on the validation scenes: the best one step, and T greedy steps, from each run's D0.
 for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perception_seed1 no_3d_perception_seed2 \
     k16 logit_scale10 steps6 no_smoothness gt_ceiling no_d0_loss mlp32x3 long3000 \
-    no_3d_perception_long3000; do
+    no_3d_perception_long3000 no_attention_long3000 scenes100_long3000; do
   [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 \
       --out "evals/reach/$name"
 done
