@@ -68,7 +68,7 @@ variant no_attention_long3000 --set model.attention=False --set train.num_steps=
 for name in long3000 no_3d_perception_long3000 no_attention_long3000; do
   [ -f "evals/test/$name/results.json" ] || jaxdc eval --checkpoint "runs/$name" --data data --out "evals/test/$name"
 done
-# A larger training size at the long3000 schedule: 100 scenes of seed 2 (800 images; disjoint from seed 0's test
+# More training scenes at the long3000 schedule: 100 scenes of seed 2 (800 images; disjoint from seed 0's test
 # scenes and seed 1's validation scenes) instead of 25 (200 images). Validation only, not adopted.
 [ -d more ] || jaxdc synth --style furnished --out more --scenes 100 --frames 8 --height 96 --width 128 --seed 2 \
     --test-scenes 0
