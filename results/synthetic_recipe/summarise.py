@@ -5,8 +5,9 @@ Writes the learning targets read on the test scenes (the full run, and long3000 
 per split the component table: each run's Ours and D0 rows overall, in the edge band and in the rest, the
 propagation's gain over D0, and the attention diagnostics of its first and last step; and, where
 WORK_DIR/evals/cross/<name>/results.json exist (a model on another style's scenes, results/furnished_recipe/run.sh),
-one row per such evaluation against linear interpolation; and where WORK_DIR/evals/reach/<run>/reach.json exist
-(`jaxdc reach`), the neighbour-reach table.
+one row per such evaluation against linear interpolation; where WORK_DIR/runs/<run>/metrics.jsonl exist, the means
+of each run's last training steps; and where WORK_DIR/evals/reach/<run>/reach.json exist (`jaxdc reach`), the
+neighbour-reach table.
 """
 
 from __future__ import annotations
@@ -184,6 +185,38 @@ def reach_table(work: str) -> list[str]:
     return lines
 
 
+TAIL_STEPS = 500  # the training table averages each run's logged metrics over its last this-many steps
+
+
+def training_table(work: str) -> list[str]:
+    """One row per WORK_DIR/runs/<run>/metrics.jsonl (`jaxdc train`'s log): the means over the last TAIL_STEPS
+    steps of the loss and of the attention's entropy and self weight at the first and the last propagation step."""
+    rows = []
+    for name in RUNS:
+        path = os.path.join(work, "runs", name, "metrics.jsonl")
+        if not os.path.isfile(path):
+            continue
+        with open(path) as f:
+            records = [json.loads(line) for line in f if line.strip()]
+        last = records[-1]["step"]
+        tail = [r for r in records if r["step"] > last - TAIL_STEPS]
+        steps = max(int(key[4:-8]) for key in tail[0] if key.startswith("prop") and key.endswith("_entropy"))
+
+        def mean(key):
+            return sum(r[key] for r in tail) / len(tail)
+
+        rows.append(f"| {name} | {last} | {len(tail)} | {_f(mean('loss'))} | {_f(mean('prop1_entropy'), 3)} / "
+                    f"{_f(mean(f'prop{steps}_entropy'), 3)} | {_f(mean('prop1_self_weight'), 3)} / "
+                    f"{_f(mean(f'prop{steps}_self_weight'), 3)} |")
+    if not rows:
+        return []
+    return [f"## Training: means over each run's last {TAIL_STEPS} steps (runs/<run>/metrics.jsonl)", "",
+            "| run | steps | logged steps averaged | loss | entropy step 1 / last | self weight step 1 / last |",
+            "| --- | ---: | ---: | ---: | ---: | ---: |"] + rows + [
+            "", "The loss is each run's own training objective on its own training images: comparable only between "
+            "runs with the same loss terms.", ""]
+
+
 def main(work: str) -> None:
     summary = {}
     for split in ("test", "val"):
@@ -202,7 +235,7 @@ def main(work: str) -> None:
             images = next(iter(summary[split].values()))["num_images"]
             lines += [f"## Components, {title}: {images} images", ""] + component_table(summary[split]) + [""]
     lines += seed_table(summary.get("val", {}))
-    lines += cross_table(work) + reach_table(work)
+    lines += training_table(work) + cross_table(work) + reach_table(work)
     with open(os.path.join(work, "summary.md"), "w") as f:
         f.write("\n".join(lines))
     with open(os.path.join(work, "summary.json"), "w") as f:
