@@ -17,6 +17,7 @@ import math
 import os
 import sys
 
+from jaxdc.eval.figures import read_metrics_jsonl
 from jaxdc.eval.reach import INPUT_LABEL, TRAINED_STEP_LABEL, best_label, greedy_label, set_labels, trained_label
 
 LINEAR, SCAFFOLD = "Linear interpolation", "Scaffold (the network's input interpolation)"
@@ -196,11 +197,10 @@ def training_table(work: str) -> list[str]:
         path = os.path.join(work, "runs", name, "metrics.jsonl")
         if not os.path.isfile(path):
             continue
-        with open(path) as f:
-            records = [json.loads(line) for line in f if line.strip()]
+        records = read_metrics_jsonl(path)
         last = records[-1]["step"]
         tail = [r for r in records if r["step"] > last - TAIL_STEPS]
-        steps = max(int(key[4:-8]) for key in tail[0] if key.startswith("prop") and key.endswith("_entropy"))
+        steps = sum(f"prop{t}_entropy" in tail[0] for t in range(1, len(tail[0]) + 1))  # T: prop1_ ... propT_
 
         def mean(key):
             return sum(r[key] for r in tail) / len(tail)
