@@ -21,6 +21,7 @@ def test_shipped_configs_are_valid(name):
     ("train.max_nonfinite_steps=0", "train.max_nonfinite_steps"),
     ("train.epochs=0", "train.epochs"),
     ("train.lr_halving_steps=-100", "train.lr_halving_steps"),
+    ("train.trainable='encoder'", "train.trainable"),
     ("loss.sparse_holdout=1.0", "loss.sparse_holdout"),
     ("loss.sparse_holdout=-0.1", "loss.sparse_holdout"),
     ("loss.gamma_photometric=-1", "loss.gamma_photometric"),

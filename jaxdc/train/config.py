@@ -6,6 +6,9 @@ import dataclasses
 
 from jaxdc.field_checks import FieldChecks
 
+# train.trainable values: "all", or the name of the one top-level network part that learns.
+TRAINABLE = ("all", "propagation")
+
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
@@ -24,6 +27,9 @@ class TrainConfig:
     # Fine-tuning: a fresh run starts from this checkpoint's network (a workdir, its checkpoints/ or one step)
     # with a fresh optimiser at step 0; "" = from the config's random initialisation. Ignored on --resume.
     init_checkpoint: str = ""
+    # Which parameters learn: "all", or "propagation" (psi and phi only; the encoder-decoder, so D0 and the
+    # guidance, stays as initialised: a second stage on top of init_checkpoint).
+    trainable: str = "all"
 
     def problems(self) -> list[str]:
         """Values no run can use (`jaxdc.field_checks`); [] when the section is usable."""
@@ -31,5 +37,6 @@ class TrainConfig:
         checks.at_least(1, "batch_size", "log_every", "checkpoint_every", "max_checkpoints", "max_nonfinite_steps")
         checks.at_least(0, "num_steps", "lr_halving_steps", "diagnostics_images")
         checks.positive("learning_rate", "lr_halving_epochs", "epochs")
+        checks.one_of("trainable", TRAINABLE)
         checks.require("workdir", bool(self.workdir.strip()), "must name a folder")
         return checks.problems

@@ -166,23 +166,23 @@ def training_mesh(global_batch: int) -> Mesh | None:
     return mesh
 
 
-def make_sharded_train_step(optimizer: optax.GradientTransformation, loss_config: LossConfig, mesh: Mesh
-                            ) -> Callable[[TrainState, dict], tuple[TrainState, dict]]:
+def make_sharded_train_step(optimizer: optax.GradientTransformation, loss_config: LossConfig, mesh: Mesh,
+                            trainable: str = "all") -> Callable[[TrainState, dict], tuple[TrainState, dict]]:
     """`train_step_fn` under one jax.jit over `mesh`: state replicated (and donated), batch split on axis 0.
 
     Inputs: a replicated TrainState (`replicate`) and a global batch from `place_batch`; outputs: the
     replicated new state and replicated metrics (the same values as the single-device step).
     """
     replicated, split = replicated_sharding(mesh), batch_sharding(mesh)
-    return jax.jit(train_step_fn(optimizer, loss_config), in_shardings=(replicated, split),
+    return jax.jit(train_step_fn(optimizer, loss_config, trainable), in_shardings=(replicated, split),
                    out_shardings=(replicated, replicated), donate_argnums=0)
 
 
 @functools.lru_cache(maxsize=16)
-def sharded_train_step(optimizer: optax.GradientTransformation, loss_config: LossConfig, mesh: Mesh
-                       ) -> Callable[[TrainState, dict], tuple[TrainState, dict]]:
+def sharded_train_step(optimizer: optax.GradientTransformation, loss_config: LossConfig, mesh: Mesh,
+                       trainable: str = "all") -> Callable[[TrainState, dict], tuple[TrainState, dict]]:
     """`make_sharded_train_step`, shared within the process (repeated `train()` calls compile once)."""
-    return make_sharded_train_step(optimizer, loss_config, mesh)
+    return make_sharded_train_step(optimizer, loss_config, mesh, trainable)
 
 
 def replicate(tree, mesh: Mesh):

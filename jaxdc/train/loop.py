@@ -194,7 +194,7 @@ def _train(config: Config, checkpointer: Checkpointer, workdir: str, logging: bo
     optimizer, train_step = optimizer_and_step(config.train, epoch_steps, config.loss)
     state = create_train_state(initial_model(config), optimizer, config.seed)
     if mesh is not None:
-        train_step = distributed.sharded_train_step(optimizer, config.loss, mesh)
+        train_step = distributed.sharded_train_step(optimizer, config.loss, mesh, config.train.trainable)
         state = distributed.replicate(state, mesh)
     if jax.process_count() > 1:
         iterator = distributed.process_train_iterator(config, start_step=0)

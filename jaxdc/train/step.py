@@ -56,13 +56,28 @@ def _select(keep_new: jax.Array, new, old):
     return jax.tree.map(lambda a, b: jnp.where(keep_new, a, b), new, old)
 
 
-def train_step_fn(optimizer: optax.GradientTransformation, loss_config: LossConfig
+def trainable_gradients(grads: nnx.State, trainable: str) -> nnx.State:
+    """`grads` with every parameter outside `trainable` (train.trainable) zeroed; unchanged for "all".
+
+    Adam turns a gradient that was always zero into an update of exactly zero (its moments stay 0), so
+    the frozen parameters keep their values bit for bit, the optimiser state keeps its structure (a
+    checkpoint of either mode restores the same way), and XLA drops the backward pass they no longer need.
+    """
+    if trainable == "all":
+        return grads
+    return jax.tree_util.tree_map_with_path(
+        lambda path, g: g if path[0].key == trainable else jnp.zeros_like(g), grads)
+
+
+def train_step_fn(optimizer: optax.GradientTransformation, loss_config: LossConfig, trainable: str = "all"
                   ) -> Callable[[TrainState, dict], tuple[TrainState, dict]]:
     """The un-jitted step for `optimizer` and `loss_config` (wrap it with jax.jit and shardings to run).
 
+    trainable: train.trainable, the parameters that learn (`trainable_gradients`).
+
     batch: `step_inputs` arrays: rgb (B,H,W,3), sparse (B,H,W,1), K (B,3,3), rgb_adj (B,J,H,W,3),
     pose (B,J,4,4), pose_valid (B,J), gt (B,H,W,1). Metrics are float32 scalars: the loss terms of
-    `total_loss`, grad_norm (global L2 norm of the gradients), learning_rate (of this update), finite
+    `total_loss`, grad_norm (global L2 norm of the trainable parameters' gradients), learning_rate (of this update), finite
     (1 if the update was applied), skipped (updates skipped so far), monitor_mae / monitor_rmse.
     """
 
@@ -78,6 +93,7 @@ def train_step_fn(optimizer: optax.GradientTransformation, loss_config: LossConf
             return loss, (metrics, rest, outputs["depths"][-1])
 
         (loss, (metrics, rest, prediction)), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params)
+        grads = trainable_gradients(grads, trainable)
         grad_norm = optax.tree.norm(grads)
         finite = jnp.isfinite(loss) & jnp.isfinite(grad_norm)  # a NaN/inf anywhere makes the norm non-finite
         updates, opt_state = optimizer.update(grads, state.opt_state, state.params)
@@ -99,20 +115,20 @@ def train_step_fn(optimizer: optax.GradientTransformation, loss_config: LossConf
     return step
 
 
-def make_train_step(optimizer: optax.GradientTransformation, loss_config: LossConfig
+def make_train_step(optimizer: optax.GradientTransformation, loss_config: LossConfig, trainable: str = "all"
                     ) -> Callable[[TrainState, dict], tuple[TrainState, dict]]:
     """`train_step(state, batch) -> (state, metrics)`: `train_step_fn` under one jax.jit, state donated.
 
     The input state's buffers are reused for the output: do not touch the passed-in state afterwards.
     Stable shapes and dtypes (`step_inputs`) give exactly one compilation per run.
     """
-    return jax.jit(train_step_fn(optimizer, loss_config), donate_argnums=0)
+    return jax.jit(train_step_fn(optimizer, loss_config, trainable), donate_argnums=0)
 
 
 @functools.lru_cache(maxsize=16)
-def _optimizer_and_step(learning_rate: float, period: int, loss_config: LossConfig):
+def _optimizer_and_step(learning_rate: float, period: int, loss_config: LossConfig, trainable: str):
     optimizer = make_optimizer(TrainConfig(learning_rate=learning_rate, lr_halving_steps=period), steps_per_epoch=1)
-    return optimizer, make_train_step(optimizer, loss_config)
+    return optimizer, make_train_step(optimizer, loss_config, trainable)
 
 
 def optimizer_and_step(train: TrainConfig, steps_per_epoch: int, loss_config: LossConfig):
@@ -122,4 +138,5 @@ def optimizer_and_step(train: TrainConfig, steps_per_epoch: int, loss_config: Lo
     reuse one jitted step, so they compile once; the workdir and loop settings do not matter, nor how
     the halving period was given (in steps or in epochs).
     """
-    return _optimizer_and_step(train.learning_rate, halving_period(train, steps_per_epoch), loss_config)
+    return _optimizer_and_step(train.learning_rate, halving_period(train, steps_per_epoch), loss_config,
+                               train.trainable)

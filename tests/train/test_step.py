@@ -1,14 +1,18 @@
-"""The jitted train step: every parameter learns, the loss falls, one compilation, non-finite batches."""
+"""The jitted train step: every parameter learns (or only the propagation's), the loss falls, one compilation,
+non-finite batches."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from tiny_setup import synthetic_batch, tiny_config
 
 from jaxdc.train.state import build_model, create_train_state
-from jaxdc.train.step import hide_sparse_points, optimizer_and_step, step_inputs
+from jaxdc.train.step import hide_sparse_points, optimizer_and_step, step_inputs, trainable_gradients
 
 STEPS_PER_EPOCH = 4  # as the loop tests' dataset (8 frames, batch 2): the same compiled step is shared
 METRICS = {"loss", "sparse_mse", "photometric", "smoothness", "photometric_coverage", "pose_valid_fraction",
@@ -47,6 +51,41 @@ def test_one_step_updates_every_parameter_and_reports_metrics(setup):
     np.testing.assert_allclose(metrics["learning_rate"], 1e-3, rtol=1e-6)
     np.testing.assert_allclose(metrics["pose_valid_fraction"], 1.0)
     assert 0.0 < float(metrics["photometric_coverage"]) <= 1.0 and float(metrics["grad_norm"]) > 0.0
+
+
+def moved_parameters(before, after) -> dict[str, list[bool]]:
+    """{top-level network part: per parameter leaf, whether it changed}."""
+    return {part: [not np.array_equal(a, b) for a, b in zip(jax.tree.leaves(before[part]),
+                                                          jax.tree.leaves(after[part]))] for part in before}
+
+
+@pytest.mark.parametrize("jit", [False, True])
+def test_trainable_gradients_zero_everything_outside_the_named_part(setup, jit):
+    params = fresh_state(setup).params
+    grads = jax.tree.map(lambda p: jnp.ones_like(p), params)
+    select = jax.jit(trainable_gradients, static_argnums=1) if jit else trainable_gradients
+    kept = select(grads, "propagation")
+    for part, expected in (("encoder_decoder", 0.0), ("propagation", 1.0)):
+        for leaf in jax.tree.leaves(kept[part]):
+            np.testing.assert_array_equal(leaf, expected)
+    for a, b in zip(jax.tree.leaves(select(grads, "all")), jax.tree.leaves(grads)):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_propagation_only_training_keeps_the_encoder_decoder_bit_for_bit(setup):
+    # The same two steps with every part trainable move every encoder-decoder parameter (the first test):
+    # unchanged values here are the freeze, not a missing gradient.
+    config, _, _ = setup
+    train = dataclasses.replace(config.train, trainable="propagation")
+    _, train_step = optimizer_and_step(train, STEPS_PER_EPOCH, config.loss)
+    state = fresh_state(setup)
+    before = host(state.params)
+    for seed in range(2):
+        state, metrics = train_step(state, step_inputs(synthetic_batch(seed)))
+    moved = moved_parameters(before, host(state.params))
+    assert not any(moved["encoder_decoder"]), "a frozen encoder-decoder parameter changed"
+    assert all(moved["propagation"]), moved["propagation"]
+    assert float(metrics["finite"]) == 1.0 and float(metrics["grad_norm"]) > 0.0
 
 
 def test_steps_lower_the_loss_and_compile_once(setup):
