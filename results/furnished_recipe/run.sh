@@ -4,13 +4,15 @@
 # 8 frames at 96x128, seed 0, 5 test scenes; validation: seed 1's 5 held-out scenes). Then each style's model
 # on the other style's scenes (the rooms model is the shipped jaxdc/pretrained/rooms.npz): evals/cross/;
 # validation-only variants (steps6, k16, logit_scale10, no_smoothness, the gt_ceiling diagnostic, no_d0_loss,
-# mlp32x3; full_seed1/2 and no_3d_perception_seed1/2: seeds 1 and 2; scenes100_long3000: 100 training scenes);
+# mlp32x3; full_seed1/2 and no_3d_perception_seed1/2: seeds 1 and 2; scenes100_long3000: 100 training scenes;
+# long6000: 6000 steps; prop_only: the propagation alone trained on top of long3000);
 # long3000 and its ablations no_3d_perception_long3000 and no_attention_long3000 (3000 steps), also on the test
 # scenes; and `jaxdc reach` of each run on the validation scenes.
 # long3000 is the shipped jaxdc/pretrained/furnished.npz (exported from WORK/runs/long3000 by `jaxdc export`).
 #   bash results/furnished_recipe/run.sh [WORK]     (default WORK = runs/furnished_recipe)
 # Run time on 2 idle cores: about a minute to render (100 scenes: 2.5 min), ~17 min per run (steps6, k16,
-# logit_scale10, mlp32x3: ~30 min; the 3000-step runs about an hour), a minute per evaluation, 40 s per reach.
+# logit_scale10, mlp32x3: ~30 min; the 3000-step runs about an hour, long6000 two), a minute per evaluation, 40 s
+# per reach.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 work="${1:-runs/furnished_recipe}"
@@ -74,10 +76,20 @@ done
     --test-scenes 0
 [ -f more/poses_train.npz ] || jaxdc poses --data more --split train --workers 2
 variant scenes100_long3000 --set data.root=more --set train.num_steps=3000 --set train.lr_halving_steps=1875
+# Training past 3000 steps, the loss still falling there: the long3000 schedule run on to 6000 steps (halvings at
+# 3750 and 5625), evaluated at steps 4500 and 6000. Validation only.
+variant long6000 --set train.num_steps=6000 --set train.lr_halving_steps=1875 --set train.checkpoint_every=500 \
+    --set train.max_checkpoints=8
+[ -f evals/val/long6000_step4500/results.json ] || jaxdc eval --checkpoint runs/long6000/checkpoints/4500 \
+    --data val --out evals/val/long6000_step4500
+# Joint training puts its gains into D0 (gt_ceiling, long3000), and the attention makes ~5 % of the repair its
+# neighbours allow: the propagation alone (psi and phi; train.trainable=propagation) trained on top of long3000,
+# whose encoder-decoder, D0 and guidance stay as they are, for 1000 steps of the recipe's schedule. Validation only.
+variant prop_only --init runs/long3000 --set train.trainable=propagation --set train.num_steps=1000
 # Neighbour reach on the validation scenes: the best one step, and T greedy steps, from each run's D0.
 for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perception_seed1 no_3d_perception_seed2 \
     k16 logit_scale10 steps6 no_smoothness gt_ceiling no_d0_loss mlp32x3 long3000 \
-    no_3d_perception_long3000 no_attention_long3000 scenes100_long3000; do
+    no_3d_perception_long3000 no_attention_long3000 scenes100_long3000 long6000 prop_only; do
   [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 \
       --out "evals/reach/$name"
 done
