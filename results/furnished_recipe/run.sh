@@ -5,7 +5,8 @@
 # on the other style's scenes (the rooms model is the shipped jaxdc/pretrained/rooms.npz): evals/cross/;
 # validation-only variants (steps6, k16, logit_scale10, no_smoothness, the gt_ceiling diagnostic, no_d0_loss,
 # mlp32x3; full_seed1/2 and no_3d_perception_seed1/2: seeds 1 and 2; scenes100_long3000: 100 training scenes;
-# long6000: 6000 steps; prop_only: the propagation alone trained on top of long3000);
+# long6000: 6000 steps; prop_only: the propagation alone trained on top of long3000; dilation2 and
+# no_3d_perception_dilation2: a window of candidates 2 px apart);
 # long3000 and its ablations no_3d_perception_long3000 and no_attention_long3000 (3000 steps), also on the test
 # scenes; and `jaxdc reach` of each run on the validation scenes.
 # long3000 is the shipped jaxdc/pretrained/furnished.npz (exported from WORK/runs/long3000 by `jaxdc export`).
@@ -86,10 +87,15 @@ variant long6000 --set train.num_steps=6000 --set train.lr_halving_steps=1875 --
 # neighbours allow: the propagation alone (psi and phi; train.trainable=propagation) trained on top of long3000,
 # whose encoder-decoder, D0 and guidance stay as they are, for 1000 steps of the recipe's schedule. Validation only.
 variant prop_only --init runs/long3000 --set train.trainable=propagation --set train.num_steps=1000
+# The 3-D nearest neighbours of a blurred D0 lie on the blur: a window reaching past it (candidates 2 px apart,
+# 13 x 13 px), for the recipe and its 3-D ablation, 1200 steps. Validation only.
+variant dilation2 --set model.window_dilation=2
+variant no_3d_perception_dilation2 --set model.window_dilation=2 --set model.perception_3d=False
 # Neighbour reach on the validation scenes: the best one step, and T greedy steps, from each run's D0.
 for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perception_seed1 no_3d_perception_seed2 \
     k16 logit_scale10 steps6 no_smoothness gt_ceiling no_d0_loss mlp32x3 long3000 \
-    no_3d_perception_long3000 no_attention_long3000 scenes100_long3000 long6000 prop_only; do
+    no_3d_perception_long3000 no_attention_long3000 scenes100_long3000 long6000 prop_only dilation2 \
+    no_3d_perception_dilation2; do
   [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 \
       --out "evals/reach/$name"
 done
