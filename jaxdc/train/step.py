@@ -77,8 +77,9 @@ def train_step_fn(optimizer: optax.GradientTransformation, loss_config: LossConf
 
     batch: `step_inputs` arrays: rgb (B,H,W,3), sparse (B,H,W,1), K (B,3,3), rgb_adj (B,J,H,W,3),
     pose (B,J,4,4), pose_valid (B,J), gt (B,H,W,1). Metrics are float32 scalars: the loss terms of
-    `total_loss`, grad_norm (global L2 norm of the trainable parameters' gradients), learning_rate (of this update), finite
-    (1 if the update was applied), skipped (updates skipped so far), monitor_mae / monitor_rmse.
+    `total_loss`, grad_norm (global L2 norm of the trainable parameters' gradients), learning_rate (of
+    this update), finite (1 if the update was applied), skipped (updates skipped so far), monitor_mae /
+    monitor_rmse.
     """
 
     def step(state: TrainState, batch: dict) -> tuple[TrainState, dict]:

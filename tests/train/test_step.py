@@ -73,7 +73,7 @@ def test_trainable_gradients_zero_everything_outside_the_named_part(setup, jit):
 
 
 def test_propagation_only_training_keeps_the_encoder_decoder_bit_for_bit(setup):
-    # The same two steps with every part trainable move every encoder-decoder parameter (the first test):
+    # One step with every part trainable moves every encoder-decoder parameter (the first test), so
     # unchanged values here are the freeze, not a missing gradient.
     config, _, _ = setup
     train = dataclasses.replace(config.train, trainable="propagation")
