@@ -25,6 +25,9 @@ class ModelConfig:
     # at initialisation, learning s times faster in logit space (1 = the paper; docs/model.md)
     attention_logit_scale: float = 1.0
     perception_3d: bool = True  # ablation: False -> neighbours by 2-D image distance
+    # Append the RGB image and the sparse-measurement mask to the guidance, so the propagation's x^0 has C + 4
+    # channels and psi sees colour differences between i and j directly (not the paper; docs/model.md)
+    image_guidance: bool = False
     replace_sparse: bool = True  # re-insert the sparse measurements into every step's depth (d0 stays raw)
     scaffold: bool = False  # feed a classical interpolation of the sparse map and predict D0 as its correction
     remat: bool = False  # jax.checkpoint each propagation step (memory for 480x640 training)

@@ -27,7 +27,6 @@ from flax import nnx
 from jax.scipy.special import xlogy
 
 from jaxdc.model.network import DepthCompletionNet, check_inputs
-from jaxdc.model.scaffold import scaffold_depth
 
 DIAGNOSTIC_NAMES = ("change_m", "self_weight", "entropy")  # per-step quantities (module docstring)
 
@@ -42,10 +41,9 @@ def attention_entropy(beta: jax.Array, mask: jax.Array) -> jax.Array:
 
 
 def propagation_input(model: DepthCompletionNet, rgb: jax.Array, sparse: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """What the first propagation step starts from: (guidance x (N,H,W,C), depth (N,H,W,1) metres), the
-    depth being D0 with the sparse measurements re-inserted when `model.replace_sparse`."""
-    scaffold = scaffold_depth(sparse) if model.config.scaffold else None
-    d0, x = model.encoder_decoder(rgb, sparse, scaffold)
+    """What the first propagation step starts from: (guidance x (N,H,W,C), C + 4 with image_guidance; depth
+    (N,H,W,1) metres), the depth being D0 with the sparse measurements re-inserted when `model.replace_sparse`."""
+    d0, x = model.initial_depth_and_guidance(rgb, sparse)
     return x, model.propagation.insert_sparse(d0, sparse)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 from flax import nnx
 
 from jaxdc.errors import InputDataError
@@ -41,6 +42,15 @@ class DepthCompletionNet(nnx.Module):
         self.encoder_decoder = EncoderDecoder(config, rngs=rngs)
         self.propagation = Propagation(config, rngs=rngs)
 
+    def initial_depth_and_guidance(self, rgb: jax.Array, sparse: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """(D0 (N, H, W, 1) metres, raw; the propagation's x^0 (N, H, W, C), or C + 4 with image_guidance:
+        the decoder's guidance, then the image and the sparse mask) from rgb (N,H,W,3), sparse (N,H,W,1)."""
+        scaffold = scaffold_depth(sparse) if self.config.scaffold else None
+        d0, guidance = self.encoder_decoder(rgb, sparse, scaffold)
+        if self.config.image_guidance:
+            guidance = jnp.concatenate([guidance, rgb, (sparse > 0).astype(guidance.dtype)], axis=-1)
+        return d0, guidance
+
     def __call__(self, rgb: jax.Array, sparse: jax.Array, K: jax.Array) -> dict:
         """Forward pass.
 
@@ -52,10 +62,9 @@ class DepthCompletionNet(nnx.Module):
           dict with d0 (N, H, W, 1) metres: the encoder-decoder's raw initial depth (> 0; sparse values NOT
           re-inserted, so a sparse loss on it is informative); depths (T, N, H, W, 1) metres: the depth
           after each step (sparse values re-inserted when replace_sparse), depths[-1] is the prediction;
-          guidance (N, H, W, C): the initial guidance features.
+          guidance (N, H, W, C) (C + 4 with image_guidance): the propagation's initial node features x^0.
         """
         check_inputs(rgb, sparse, K)
-        scaffold = scaffold_depth(sparse) if self.config.scaffold else None
-        d0, guidance = self.encoder_decoder(rgb, sparse, scaffold)
+        d0, guidance = self.initial_depth_and_guidance(rgb, sparse)
         depths = self.propagation(guidance, d0, sparse, K)
         return {"d0": d0, "depths": depths, "guidance": guidance}

@@ -1,6 +1,6 @@
 """3-D perceptual spatial propagation with attention weights (paper Eqs. 2-6).
 
-One step, for every pixel i with guidance feature x_i (C channels) and depth d_i:
+One step, for every pixel i with guidance feature x_i (C channels; C + 4 with `image_guidance`) and depth d_i:
   1. back-project the current depth with K: p_i = backproject(d, K)_i (metres);
   2. k nearest window candidates in 3-D (`topk_neighbours_3d`, re-estimated every step) -> N(i);
   3. edge position e_ij = (p_j - p_i) * f / (d_i * R), f = (fx + fy) / 2, R = window_radius * window_dilation:
@@ -44,6 +44,12 @@ from jaxdc.geometry import DEPTH_EPS, backproject, gather_neighbours, pixel_grid
 from jaxdc.model.config import ModelConfig
 
 POSITION_DIMS = 3  # channels of the edge position e_ij
+IMAGE_CHANNELS = 4  # what `image_guidance` appends to the guidance: RGB in [0, 1] and the sparse mask
+
+
+def node_channels(config: ModelConfig) -> int:
+    """Channels of the propagation's node features x: C, plus IMAGE_CHANNELS with `config.image_guidance`."""
+    return config.guidance_channels + (IMAGE_CHANNELS if config.image_guidance else 0)
 
 
 class EdgeMLP(nnx.Module):
@@ -81,7 +87,7 @@ class Propagation(nnx.Module):
     """T steps of 3-D perceptual attention propagation; see the module docstring for the exact maths."""
 
     def __init__(self, config: ModelConfig, *, rngs: nnx.Rngs):
-        c, h = config.guidance_channels, config.mlp_hidden
+        c, h = node_channels(config), config.mlp_hidden
         self.steps = config.propagation_steps
         self.k = config.num_neighbours
         self.radius = config.window_radius

@@ -32,7 +32,7 @@ from jaxdc import geometry, losses
 from jaxdc.eval import metrics as jax_metrics
 from jaxdc.model.config import ModelConfig
 from jaxdc.model.encoder_decoder import EncoderDecoder
-from jaxdc.model.propagation import Propagation
+from jaxdc.model.propagation import Propagation, node_channels
 from jaxdc.model.scaffold import scaffold_depth
 from jaxdc.reference import geometry as ref_geometry
 from jaxdc.reference import losses as ref_losses
@@ -232,7 +232,7 @@ def case_propagation_step(scene: dict, config: ModelConfig, per_edge: bool = Fal
     """One step (x', depth') of the JAX module (efficient or per-edge form) and of the torch reference (per edge,
     or with `factored` the torch factored twin)."""
     module, reference = make_propagation(config, factored=factored)
-    guidance, depth, sparse, K = propagation_inputs(scene, config.guidance_channels)
+    guidance, depth, sparse, K = propagation_inputs(scene, node_channels(config))
     step = nnx.jit(lambda m, *a: m.step(*a, per_edge=per_edge))
     ours = step(module, *(jnp.asarray(a) for a in (guidance, depth, sparse, K)))
     with torch.no_grad():
@@ -255,7 +255,7 @@ def case_propagation(scene: dict, config: ModelConfig, float64: bool = False, gr
     """
     module, reference = make_propagation(config, factored=factored)
     dtype = np.float64 if float64 else np.float32
-    guidance, depth, sparse, K = (a.astype(dtype) for a in propagation_inputs(scene, config.guidance_channels))
+    guidance, depth, sparse, K = (a.astype(dtype) for a in propagation_inputs(scene, node_channels(config)))
     w = np.random.default_rng(3).normal(size=(config.propagation_steps,) + depth.shape).astype(dtype)
     with jax.enable_x64(float64):
         if float64:

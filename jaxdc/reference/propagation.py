@@ -18,6 +18,7 @@ from __future__ import annotations
 import torch
 import torch.nn as nn
 
+from jaxdc.model.propagation import node_channels
 from jaxdc.reference.geometry import DEPTH_EPS, Neighbours, backproject, gather_neighbours, window_topk_neighbours
 
 POSITION_DIMS = 3  # channels of the edge position e_ij
@@ -58,7 +59,7 @@ class Propagation(nn.Module):
     @classmethod
     def from_config(cls, config) -> Propagation:
         """From a `jaxdc.model.config.ModelConfig`."""
-        return cls(config.guidance_channels, config.mlp_hidden, config.mlp_layers, config.propagation_steps,
+        return cls(node_channels(config), config.mlp_hidden, config.mlp_layers, config.propagation_steps,
                    config.num_neighbours, config.window_radius, config.window_dilation, config.attention,
                    config.replace_sparse, config.perception_3d, config.attention_logit_scale)
 

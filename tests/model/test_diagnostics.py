@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from flax import nnx
 
-from jaxdc.model import DepthCompletionNet, ModelConfig, scaffold_depth
+from jaxdc.model import DepthCompletionNet, ModelConfig
 from jaxdc.model.diagnostics import DIAGNOSTIC_NAMES, diagnose, log_record, propagation_diagnostics
 
 N, H, W, T = 2, 8, 12, 2
@@ -44,16 +44,16 @@ def _run(graphdef, state, rgb, sparse, K):
     (eagerly these take ~10x longer)."""
     model = nnx.merge(graphdef, state)
     outputs = model(rgb, sparse, K)
-    d0, x = model.encoder_decoder(rgb, sparse, scaffold_depth(sparse))  # CONFIG has the scaffold on
+    d0, x = model.initial_depth_and_guidance(rgb, sparse)
     beta, mask = model.propagation.attention_weights(x, model.propagation.insert_sparse(d0, sparse), K)
     return {"d0": outputs["d0"], "depths": outputs["depths"], "beta": beta, "mask": mask,
             "diagnostics": propagation_diagnostics(model, rgb, sparse, K)}
 
 
-@pytest.fixture(scope="module")
-def run():
+@pytest.fixture(scope="module", params=[False, True], ids=["guidance", "image_guidance"])
+def run(request):
     rgb, sparse, K = _batch()
-    return sparse, jax.device_get(_run(*nnx.split(_model()), rgb, sparse, K))
+    return sparse, jax.device_get(_run(*nnx.split(_model(image_guidance=request.param)), rgb, sparse, K))
 
 
 def test_rerun_depths_and_changes_are_the_networks_own(run):

@@ -99,3 +99,25 @@ def test_encoder_variants():
     assert count(DepthCompletionNet(CONFIG, rngs=nnx.Rngs(0))) == 4
     with pytest.raises(ValueError, match="encoder_depth"):
         DepthCompletionNet(dataclasses.replace(CONFIG, encoder_depth=50), rngs=nnx.Rngs(0))
+
+
+def test_image_guidance_appends_the_image_and_the_mask_for_the_propagation():
+    # Same Rngs: the encoder-decoder is built first, so both networks have the same one and the first C channels
+    # agree; the last four are the image and the sparse mask as given. The propagation reads them: zeroing the
+    # image channels of x^0 changes its depths, while the same x^0 gives the network's depths bit for bit.
+    batch = _batch(0)
+    plain = DepthCompletionNet(CONFIG, rngs=nnx.Rngs(0))
+    net = DepthCompletionNet(dataclasses.replace(CONFIG, image_guidance=True), rngs=nnx.Rngs(0))
+    c = CONFIG.guidance_channels
+    assert net.propagation.psi.first.kernel.shape[0] == 2 * (c + 4) + 3
+    out = net(batch["rgb"], batch["sparse"], batch["K"])
+    guidance = np.asarray(out["guidance"])
+    assert guidance.shape == (N, H, W, c + 4)
+    plain_guidance = plain(batch["rgb"], batch["sparse"], batch["K"])["guidance"]
+    np.testing.assert_array_equal(guidance[..., :c], np.asarray(plain_guidance))
+    np.testing.assert_array_equal(guidance[..., c:c + 3], batch["rgb"])
+    np.testing.assert_array_equal(guidance[..., c + 3:], (batch["sparse"] > 0).astype(np.float32))
+    again = net.propagation(out["guidance"], out["d0"], batch["sparse"], batch["K"])
+    np.testing.assert_array_equal(np.asarray(again), np.asarray(out["depths"]))
+    blind = net.propagation(out["guidance"].at[..., c:c + 3].set(0.0), out["d0"], batch["sparse"], batch["K"])
+    assert np.abs(np.asarray(blind) - np.asarray(out["depths"])).max() > 1e-4

@@ -71,3 +71,14 @@ def test_converter_maps_every_parameter(torch):
     assert len(state) == len(flat) == 16  # psi and phi: 4 layers x (weight, bias)
     np.testing.assert_array_equal(state["phi.middle.1.weight"].numpy(), flat[("phi", "middle", 1, "kernel")].T)
     np.testing.assert_array_equal(state["psi.last.bias"].numpy(), flat[("psi", "last", "bias")])
+
+
+def test_image_guidance_matches_reference(torch):
+    # x^0 has C + 4 channels (the image and the sparse mask appended); the twin is built for them from the config.
+    from jaxdc.reference import parity
+
+    config = ModelConfig(guidance_channels=8, mlp_hidden=16, image_guidance=True)
+    (x, d), (ref_x, ref_d) = parity.case_propagation_step(parity.make_scene(0, 2, 24, 32), config)
+    assert x.shape[-1] == 12
+    np.testing.assert_allclose(x, ref_x, rtol=0, atol=parity.RELATIVE_TOL * np.abs(ref_x).max())
+    np.testing.assert_allclose(d, ref_d, rtol=parity.RELATIVE_TOL)
