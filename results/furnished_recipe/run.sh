@@ -5,15 +5,16 @@
 # on the other style's scenes (the rooms model is the shipped jaxdc/pretrained/rooms.npz): evals/cross/;
 # validation-only variants (steps6, k16, logit_scale10, no_smoothness, the gt_ceiling diagnostic, no_d0_loss,
 # mlp32x3; full_seed1/2 and no_3d_perception_seed1/2: seeds 1 and 2; scenes100_long3000: 100 training scenes;
-# long6000: 6000 steps; prop_only: the propagation alone trained on top of long3000; dilation2 and
-# no_3d_perception_dilation2: a window of candidates 2 px apart);
+# long6000: 6000 steps; scenes100_long6000: both; prop_only: the propagation alone trained on top of long3000;
+# prop_only_gt and prop_only_gt_2d: the same on the ground truth, over 3-D and 2-D neighbours; dilation2 and
+# no_3d_perception_dilation2: a window of candidates 2 px apart; image_guidance: psi also sees the image);
 # long3000 and its ablations no_3d_perception_long3000 and no_attention_long3000 (3000 steps), also on the test
 # scenes; and `jaxdc reach` of each run on the validation scenes.
 # long3000 is the shipped jaxdc/pretrained/furnished.npz (exported from WORK/runs/long3000 by `jaxdc export`).
 #   bash results/furnished_recipe/run.sh [WORK]     (default WORK = runs/furnished_recipe)
 # Run time on 2 idle cores: about a minute to render (100 scenes: 2.5 min), ~17 min per run (steps6, k16,
-# logit_scale10, mlp32x3: ~30 min; the 3000-step runs about an hour, long6000 two), a minute per evaluation, 40 s
-# per reach.
+# logit_scale10, mlp32x3: ~30 min; the 3000-step runs about an hour, long6000 and scenes100_long6000 two, the
+# prop_only runs ~15 min), a minute per evaluation, 40 s per reach.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 work="${1:-runs/furnished_recipe}"
@@ -83,19 +84,35 @@ variant long6000 --set train.num_steps=6000 --set train.lr_halving_steps=1875 --
     --set train.max_checkpoints=8
 [ -f evals/val/long6000_step4500/results.json ] || jaxdc eval --checkpoint runs/long6000/checkpoints/4500 \
     --data val --out evals/val/long6000_step4500
+# Both levers at once, long6000 having fitted the 25 scenes more closely without gain on unseen ones: 100 training
+# scenes and 6000 steps, evaluated at steps 4500 and 6000. Validation only.
+variant scenes100_long6000 --set data.root=more --set train.num_steps=6000 --set train.lr_halving_steps=1875 \
+    --set train.checkpoint_every=500 --set train.max_checkpoints=8
+[ -f evals/val/scenes100_long6000_step4500/results.json ] || jaxdc eval \
+    --checkpoint runs/scenes100_long6000/checkpoints/4500 --data val --out evals/val/scenes100_long6000_step4500
 # Joint training puts its gains into D0 (gt_ceiling, long3000), and the attention makes ~5 % of the repair its
 # neighbours allow: the propagation alone (psi and phi; train.trainable=propagation) trained on top of long3000,
 # whose encoder-decoder, D0 and guidance stay as they are, for 1000 steps of the recipe's schedule. Validation only.
 variant prop_only --init runs/long3000 --set train.trainable=propagation --set train.num_steps=1000
+# Whether the attention can learn to pick neighbours from what it sees at all: the same on the ground truth of every
+# pixel (the gt_ceiling diagnostic's loss), D0 and the guidance still long3000's. Validation only.
+variant prop_only_gt --init runs/long3000 --set train.trainable=propagation --set loss.supervision=gt_ceiling \
+    --set train.num_steps=1000
+variant prop_only_gt_2d --init runs/long3000 --set model.perception_3d=False --set train.trainable=propagation \
+    --set loss.supervision=gt_ceiling --set train.num_steps=1000
 # The 3-D nearest neighbours of a blurred D0 lie on the blur: a window reaching past it (candidates 2 px apart,
 # 13 x 13 px), for the recipe and its 3-D ablation, 1200 steps. Validation only.
 variant dilation2 --set model.window_dilation=2
 variant no_3d_perception_dilation2 --set model.window_dilation=2 --set model.perception_3d=False
+# After prop_only_gt learned no more on the ground truth: the image and the sparse mask appended to the guidance
+# (model.image_guidance), so that psi sees the colours of i and j, as a bilateral filter does, 1200 steps.
+# Validation only.
+variant image_guidance --set model.image_guidance=True
 # Neighbour reach on the validation scenes: the best one step, and T greedy steps, from each run's D0.
 for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perception_seed1 no_3d_perception_seed2 \
     k16 logit_scale10 steps6 no_smoothness gt_ceiling no_d0_loss mlp32x3 long3000 \
-    no_3d_perception_long3000 no_attention_long3000 scenes100_long3000 long6000 prop_only dilation2 \
-    no_3d_perception_dilation2; do
+    no_3d_perception_long3000 no_attention_long3000 scenes100_long3000 long6000 scenes100_long6000 prop_only \
+    prop_only_gt prop_only_gt_2d dilation2 no_3d_perception_dilation2 image_guidance; do
   [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 \
       --out "evals/reach/$name"
 done
