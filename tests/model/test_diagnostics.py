@@ -13,7 +13,7 @@ import pytest
 from flax import nnx
 
 from jaxdc.model import DepthCompletionNet, ModelConfig
-from jaxdc.model.diagnostics import DIAGNOSTIC_NAMES, diagnose, log_record, propagation_diagnostics
+from jaxdc.model.diagnostics import DIAGNOSTIC_NAMES, diagnose, log_record, propagation_diagnostics, propagation_input
 
 N, H, W, T = 2, 8, 12, 2
 CONFIG = ModelConfig(encoder_depth=10, base_width=8, guidance_channels=8, mlp_hidden=8, mlp_layers=2,
@@ -44,8 +44,7 @@ def _run(graphdef, state, rgb, sparse, K):
     (eagerly these take ~10x longer)."""
     model = nnx.merge(graphdef, state)
     outputs = model(rgb, sparse, K)
-    d0, x = model.initial_depth_and_guidance(rgb, sparse)
-    beta, mask = model.propagation.attention_weights(x, model.propagation.insert_sparse(d0, sparse), K)
+    beta, mask = model.propagation.attention_weights(*propagation_input(model, rgb, sparse), K)
     return {"d0": outputs["d0"], "depths": outputs["depths"], "beta": beta, "mask": mask,
             "diagnostics": propagation_diagnostics(model, rgb, sparse, K)}
 
