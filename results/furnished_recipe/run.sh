@@ -8,7 +8,8 @@
 # long6000: 6000 steps; scenes100_long6000: both; prop_only: the propagation alone trained on top of long3000;
 # prop_only_gt and prop_only_gt_2d: the same on the ground truth, over 3-D and 2-D neighbours; dilation2 and
 # no_3d_perception_dilation2: a window of candidates 2 px apart; image_guidance: psi also sees the image; width32:
-# twice the encoder-decoder's width; edge_aware10: the smoothness prior relaxed at image edges);
+# twice the encoder-decoder's width; edge_aware10: the smoothness prior relaxed at image edges;
+# gt_ceiling_long3000 and gt_ceiling_scenes100_long3000: the ground-truth diagnostic at 3000 steps);
 # long3000 and its ablations no_3d_perception_long3000 and no_attention_long3000 (3000 steps), also on the test
 # scenes; and `jaxdc reach` of each run on the validation scenes.
 # long3000 is the shipped jaxdc/pretrained/furnished.npz (exported from WORK/runs/long3000 by `jaxdc export`).
@@ -115,11 +116,18 @@ variant width32 --set model.base_width=32
 # And the smoothness prior relaxed where the image changes (Eq. 11 weighted by exp(-10 |image gradient|), not the
 # paper's), so that a sharp depth step at a colour edge costs less than a ramp, 1200 steps. Validation only.
 variant edge_aware10 --set loss.smoothness_edge_aware=10
+# How far this network gets when the signal is the truth, at the long3000 schedule: the gt_ceiling DIAGNOSTIC
+# trained 3000 steps, on the 25 training scenes and on more's 100. Validation only.
+variant gt_ceiling_long3000 --set loss.supervision=gt_ceiling --set train.num_steps=3000 \
+    --set train.lr_halving_steps=1875
+variant gt_ceiling_scenes100_long3000 --set data.root=more --set loss.supervision=gt_ceiling \
+    --set train.num_steps=3000 --set train.lr_halving_steps=1875
 # Neighbour reach on the validation scenes: the best one step, and T greedy steps, from each run's D0.
 for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perception_seed1 no_3d_perception_seed2 \
     k16 logit_scale10 steps6 no_smoothness gt_ceiling no_d0_loss mlp32x3 long3000 \
     no_3d_perception_long3000 no_attention_long3000 scenes100_long3000 long6000 scenes100_long6000 prop_only \
-    prop_only_gt prop_only_gt_2d dilation2 no_3d_perception_dilation2 image_guidance width32 edge_aware10; do
+    prop_only_gt prop_only_gt_2d dilation2 no_3d_perception_dilation2 image_guidance width32 edge_aware10 \
+    gt_ceiling_long3000 gt_ceiling_scenes100_long3000; do
   [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 \
       --out "evals/reach/$name"
 done
