@@ -9,7 +9,8 @@
 # prop_only_gt and prop_only_gt_2d: the same on the ground truth, over 3-D and 2-D neighbours; dilation2 and
 # no_3d_perception_dilation2: a window of candidates 2 px apart; image_guidance: psi also sees the image; width32:
 # twice the encoder-decoder's width; edge_aware10: the smoothness prior relaxed at image edges;
-# gt_ceiling_long3000 and gt_ceiling_scenes100_long3000: the ground-truth diagnostic at 3000 steps);
+# gt_ceiling_long3000 and gt_ceiling_scenes100_long3000: the ground-truth diagnostic at 3000 steps; photometric10:
+# the photometric term 10 times heavier);
 # long3000 and its ablations no_3d_perception_long3000 and no_attention_long3000 (3000 steps), also on the test
 # scenes; and `jaxdc reach` of each run on the validation scenes.
 # long3000 is the shipped jaxdc/pretrained/furnished.npz (exported from WORK/runs/long3000 by `jaxdc export`).
@@ -122,12 +123,15 @@ variant gt_ceiling_long3000 --set loss.supervision=gt_ceiling --set train.num_st
     --set train.lr_halving_steps=1875
 variant gt_ceiling_scenes100_long3000 --set data.root=more --set loss.supervision=gt_ceiling \
     --set train.num_steps=3000 --set train.lr_halving_steps=1875
+# After gt_ceiling_scenes100_long3000 pointed at the self-supervised signal: the photometric term 10 times heavier
+# (gamma_1 = 1 instead of 0.1), 1200 steps. Validation only.
+variant photometric10 --set loss.gamma_photometric=1.0
 # Neighbour reach on the validation scenes: the best one step, and T greedy steps, from each run's D0.
 for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perception_seed1 no_3d_perception_seed2 \
     k16 logit_scale10 steps6 no_smoothness gt_ceiling no_d0_loss mlp32x3 long3000 \
     no_3d_perception_long3000 no_attention_long3000 scenes100_long3000 long6000 scenes100_long6000 prop_only \
     prop_only_gt prop_only_gt_2d dilation2 no_3d_perception_dilation2 image_guidance width32 edge_aware10 \
-    gt_ceiling_long3000 gt_ceiling_scenes100_long3000; do
+    gt_ceiling_long3000 gt_ceiling_scenes100_long3000 photometric10; do
   [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 \
       --out "evals/reach/$name"
 done
