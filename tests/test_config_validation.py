@@ -25,6 +25,8 @@ def test_shipped_configs_are_valid(name):
     ("loss.sparse_holdout=1.0", "loss.sparse_holdout"),
     ("loss.sparse_holdout=-0.1", "loss.sparse_holdout"),
     ("loss.gamma_photometric=-1", "loss.gamma_photometric"),
+    ("loss.photometric_reduction='median'", "loss.photometric_reduction"),
+    ("loss.photometric_ssim=1.5", "loss.photometric_ssim"),
     ("loss.step_weights=(1.0, 1.0)", "loss.step_weights"),  # the synthetic model has 6 steps
     ("data.flip_prob=1.5", "data.flip_prob"),
     ("data.scale_range=(1.2, 1.0)", "data.scale_range"),

@@ -12,7 +12,7 @@ from jaxdc.data.synth import render_sequence
 from jaxdc.geometry.camera import scale_intrinsics
 from jaxdc.geometry.pyramid import pyramid
 from jaxdc.geometry.sampling import inverse_warp
-from jaxdc.losses import LossConfig, photometric_loss, smoothness_loss, sparse_mse, total_loss
+from jaxdc.losses import LossConfig, photometric_loss, smoothness_loss, sparse_mse, ssim_dissimilarity, total_loss
 
 H, W = 32, 32
 SMALL = LossConfig(photometric_scales=2)  # two scales keep the compiled loss graphs small (test time)
@@ -296,3 +296,104 @@ def test_gt_ceiling_is_the_mse_on_every_valid_ground_truth_pixel():
     # Negative control: the self-supervised loss of the same outputs is another number.
     self_loss, self_metrics = _total_jit(outputs, batch, config=dataclasses.replace(config, supervision="self"))
     assert abs(float(self_loss) - expected) > 1e-3 * expected and "gt_ceiling_mse" not in self_metrics
+
+
+MIN = dataclasses.replace(SMALL, photometric_reduction="min")
+
+
+def test_min_reduction_by_hand_with_identity_pose_and_same_as_mean_for_one_frame():
+    """Identity pose, one scale: each used pixel's loss is the smaller channel-mean |rgb_j - rgb_i| of the
+    two frames, averaged over the used pixels. With one adjacent frame (or two copies of one) min = mean."""
+    batch = _random_batch(batch=1, adjacent=2)
+    batch["pose"][:] = np.eye(4, dtype=np.float32)
+    depth = np.full((1, H, W, 1), 2.0, np.float32)
+    one_scale = dataclasses.replace(MIN, photometric_scales=1)
+    error = np.abs(batch["rgb_adj"][0] - batch["rgb"][0]).mean(axis=-1) * 255.0  # (J,H,W)
+    _, valid = inverse_warp(batch["rgb_adj"][:, 0], depth, batch["K"], batch["pose"][:, 0])
+    used = (batch["sparse"][0, ..., 0] <= 0) & (np.asarray(valid)[0, ..., 0] > 0)
+    expected = error.min(axis=0)[used].mean()
+    np.testing.assert_allclose(_photometric(depth, batch, one_scale), expected, rtol=1e-5)
+    assert expected < 0.8 * error.mean(axis=0)[used].mean()  # the mean of the two frames is clearly larger
+    single = {**batch, "rgb_adj": batch["rgb_adj"][:, :1], "pose": batch["pose"][:, :1],
+              "pose_valid": batch["pose_valid"][:, :1]}
+    twice = {**single, "rgb_adj": np.repeat(single["rgb_adj"], 2, axis=1), "pose": np.repeat(single["pose"], 2, 1),
+             "pose_valid": np.repeat(single["pose_valid"], 2, axis=1)}
+    for case in (single, twice):
+        np.testing.assert_allclose(_photometric(depth, case, MIN), _photometric(depth, case, SMALL), rtol=1e-6)
+
+
+def test_min_reduction_ignores_an_occluder_that_one_frame_sees_and_still_rejects_wrong_depth():
+    """The analytic plane seen by two adjacent frames, each with a different half hidden by a black occluder:
+    the per-pixel minimum takes every pixel from a frame that sees it (loss as low as the clean pair's),
+    the mean charges the occluder; a wrong depth is still clearly worse under the minimum."""
+    rgb_i, rgb_j, depth, K, T_ij = _plane_pair(H, W)
+    left, right = rgb_j.copy(), rgb_j.copy()
+    left[:, : W // 2 - 2], right[:, W // 2 + 2 :] = 0.0, 0.0  # both see the middle: bilinear samples there
+    full_resolution = LossConfig(photometric_scales=1)
+
+    def loss(d, config):
+        return float(_photometric_jit(jnp.asarray(d)[None], rgb_i[None], np.stack([left, right])[None],
+                                      jnp.zeros((1,) + d.shape), K[None], np.stack([T_ij, T_ij])[None],
+                                      jnp.ones((1, 2)), config=config))
+
+    clean = _pair_loss(rgb_i, rgb_j, depth, K, T_ij, full_resolution)
+    occluded_min = loss(depth, dataclasses.replace(full_resolution, photometric_reduction="min"))
+    assert occluded_min < clean + 0.05, (occluded_min, clean)
+    assert loss(depth, full_resolution) > 50 * occluded_min
+    wrong = loss(depth * 1.3, dataclasses.replace(full_resolution, photometric_reduction="min"))
+    assert wrong > 5 * occluded_min, (wrong, occluded_min)
+
+
+def test_min_reduction_pose_validity_and_finite_gradient():
+    """An invalid pair takes no part in a pixel's minimum; a sample without a valid pose, none in the batch's
+    loss; no valid pose at all gives exactly zero, with a zero and finite gradient."""
+    batch = _random_batch()
+    depth = jnp.full((2, H, W, 1), 2.0)
+    batch["pose_valid"][:] = [[1.0, 0.0], [0.0, 0.0]]
+    first_frame_alone = {k: v[:1] for k, v in batch.items()}
+    for key in ("rgb_adj", "pose", "pose_valid"):
+        first_frame_alone[key] = first_frame_alone[key][:, :1]
+    np.testing.assert_allclose(_photometric(depth, batch, MIN), _photometric(depth[:1], first_frame_alone, MIN),
+                               rtol=1e-6)
+    batch["pose_valid"][:] = 0.0
+    loss, grad = jax.jit(jax.value_and_grad(lambda d: _photometric(d, batch, MIN)))(depth)
+    assert float(loss) == 0.0 and np.all(np.asarray(grad) == 0.0)
+    batch["pose_valid"][:] = 1.0
+    batch["pose"][:, 1, 0, 3] = 3.0  # frame 1 moved so far that most of its warp leaves the image
+    grad = jax.jit(jax.grad(lambda d: _photometric(d, batch, MIN)))(depth)
+    assert np.all(np.isfinite(np.asarray(grad))) and np.any(np.asarray(grad) != 0.0)
+
+
+def test_ssim_dissimilarity_by_hand_jitted_and_eager():
+    """Each pixel's 3x3 window (edges reflected) by hand in numpy: SSIM from the window's means, variances and
+    covariance. Tolerance 1e-5 absolute: float32 sums of nine values; a window off by one pixel differs by ~0.1."""
+    rng = np.random.default_rng(4)
+    x, y = rng.random((1, 5, 6, 2)).astype(np.float32), rng.random((1, 5, 6, 2)).astype(np.float32)
+    px, py = (np.pad(a, ((0, 0), (1, 1), (1, 1), (0, 0)), mode="reflect").astype(np.float64) for a in (x, y))
+    expected = np.zeros(x.shape)
+    for r in range(5):
+        for c in range(6):
+            wx, wy = px[0, r:r + 3, c:c + 3].reshape(9, 2), py[0, r:r + 3, c:c + 3].reshape(9, 2)
+            mx, my = wx.mean(0), wy.mean(0)
+            vx, vy = (wx ** 2).mean(0) - mx ** 2, (wy ** 2).mean(0) - my ** 2
+            cov = (wx * wy).mean(0) - mx * my
+            ssim = (2 * mx * my + 1e-4) * (2 * cov + 9e-4) / ((mx ** 2 + my ** 2 + 1e-4) * (vx + vy + 9e-4))
+            expected[0, r, c] = (1 - ssim) / 2
+    for fn in (ssim_dissimilarity, jax.jit(ssim_dissimilarity)):
+        np.testing.assert_allclose(fn(x, y), expected, atol=1e-5)
+        np.testing.assert_allclose(fn(x, x), 0.0, atol=1e-6)  # an image is its own perfect match
+    assert float(jnp.mean(ssim_dissimilarity(x, np.roll(x, 1, axis=2)))) > 0.1  # a shifted copy is not
+
+
+def test_ssim_error_near_zero_for_exact_depth_and_pose_on_analytic_plane():
+    """The photometric error with SSIM (a = 0.85) keeps what the plain L1 test proves: exact depth and pose leave
+    only interpolation error, a wrong depth or an identity pose clearly more (measured: 0.05, 15x and 380x that).
+    Only pixels whose whole 3x3 window has a valid warp count: without that rule the exact depth scores 8.3."""
+    rgb_i, rgb_j, depth, K, T_ij = _plane_pair(H, W)
+    config = LossConfig(photometric_scales=1, photometric_ssim=0.85)
+    exact = _pair_loss(rgb_i, rgb_j, depth, K, T_ij, config)
+    assert exact < 0.5, exact
+    assert _pair_loss(rgb_i, rgb_j, depth * 1.3, K, T_ij, config) > 5 * exact
+    assert _pair_loss(rgb_i, rgb_j, depth, K, np.eye(4, dtype=np.float32), config) > 20 * exact
+    plain = _pair_loss(rgb_i, rgb_j, depth * 1.3, K, T_ij, LossConfig(photometric_scales=1))
+    assert abs(_pair_loss(rgb_i, rgb_j, depth * 1.3, K, T_ij, config) - plain) > 0.05 * plain  # SSIM is in it

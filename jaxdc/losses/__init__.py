@@ -7,10 +7,14 @@ Normalisations (every term is a mean, so its size does not depend on the image o
 - sparse MSE: per image, the mean squared error over its pixels with sparse > 0 (m^2); then the mean
   over the images that have at least one such pixel (0 when none has).
 - photometric: for every (sample, adjacent frame, scale) the L1 colour difference times
-  `intensity_scale`, averaged over the used pixels and the 3 channels (used = sparse footprint empty
+  `intensity_scale` (with `photometric_ssim` = a > 0, not the paper's: (1 - a) L1 + a (1 - SSIM) / 2,
+  `photometric_error`), averaged over the used pixels and the 3 channels (used = sparse footprint empty
   and warp valid); the scales are summed with weight 1/2^s (s = 0 is full resolution); the pairs are
   averaged with weight pose_valid over the whole batch, so a pair with an invalid pose contributes
-  exactly zero and a batch without any valid pose gives exactly zero.
+  exactly zero and a batch without any valid pose gives exactly zero. With `photometric_reduction =
+  "min"` (not the paper's) each pixel instead takes the smallest channel-mean L1 over the adjacent frames
+  whose pose and warp are valid there, the mean is over the pixels with at least one such frame, and the
+  samples are averaged over those with at least one valid pose; with one adjacent frame both are the same.
 - smoothness: the mean over interior pixels (and images) of the two second differences (metres).
 
 Supervised ceiling (`supervision = "gt_ceiling"`, a DIAGNOSTIC, never the method): each depth's loss is
@@ -48,6 +52,41 @@ def sparse_mse(depth: jax.Array, sparse: jax.Array) -> jax.Array:
     return _safe_divide(jnp.sum(per_image * has_points), jnp.sum(has_points))
 
 
+def _box3(x: jax.Array) -> jax.Array:
+    """Mean over each pixel's 3x3 window, edges reflected: (N,H,W,C) -> (N,H,W,C)."""
+    padded = jnp.pad(x, ((0, 0), (1, 1), (1, 1), (0, 0)), mode="reflect")
+    height, width = x.shape[1], x.shape[2]
+    return sum(padded[:, dy:dy + height, dx:dx + width] for dy in range(3) for dx in range(3)) / 9.0
+
+
+def ssim_dissimilarity(x: jax.Array, y: jax.Array) -> jax.Array:
+    """(1 - SSIM) / 2 per pixel and channel, in [0, 1]: means, variances and covariance over 3x3 windows
+    (edges reflected), constants (0.01)^2 and (0.03)^2 for images in [0, 1]. x, y (N,H,W,C) -> (N,H,W,C)."""
+    c1, c2 = 0.01 ** 2, 0.03 ** 2
+    mu_x, mu_y = _box3(x), _box3(y)
+    var_x = _box3(x * x) - mu_x * mu_x
+    var_y = _box3(y * y) - mu_y * mu_y
+    cov = _box3(x * y) - mu_x * mu_y
+    ssim = ((2 * mu_x * mu_y + c1) * (2 * cov + c2)) / ((mu_x * mu_x + mu_y * mu_y + c1) * (var_x + var_y + c2))
+    return jnp.clip((1.0 - ssim) / 2.0, 0.0, 1.0)
+
+
+def photometric_error(rgb: jax.Array, warped: jax.Array, valid: jax.Array,
+                      config: LossConfig) -> tuple[jax.Array, jax.Array]:
+    """Per-pixel photometric error of a warped adjacent frame and where it is defined.
+
+    rgb, warped (N,H,W,3) in [0, 1]; valid (N,H,W,1) in {0, 1}, the warp's validity. Returns (error, valid),
+    both (N,H,W,1): intensity_scale x the channel mean of (1 - a) |rgb - warped| + a (1 - SSIM) / 2 with
+    a = photometric_ssim (0, the paper's: the L1 alone); with a > 0 valid also requires the whole 3x3 SSIM
+    window to be valid, since an invalid warp is zero and would read as structure.
+    """
+    error = jnp.abs(warped - rgb)
+    if config.photometric_ssim > 0:
+        error = (1.0 - config.photometric_ssim) * error + config.photometric_ssim * ssim_dissimilarity(rgb, warped)
+        valid = (_box3(valid) > 1.0 - 1e-6).astype(valid.dtype)
+    return jnp.mean(error, axis=-1, keepdims=True) * config.intensity_scale, valid
+
+
 def _photometric_terms(depth, rgb, rgb_adj, sparse, K, pose, pose_valid, config: LossConfig):
     """Photometric loss (scalar) and the fraction of full-resolution pixels it used (valid pairs only).
 
@@ -61,26 +100,45 @@ def _photometric_terms(depth, rgb, rgb_adj, sparse, K, pose, pose_valid, config:
     # One pyramid for all adjacent frames: fold J into the batch axis, then back.
     adj_flat = rgb_adj.reshape((-1,) + rgb_adj.shape[2:])
     adj_levels = [a.reshape((-1, num_adjacent) + a.shape[1:]) for a in pyramid(adj_flat, levels)]
+    pose_ok = (pose_valid > 0).astype(depth.dtype)  # (N, J)
+    per_pixel_min = config.photometric_reduction == "min"
 
-    pair_loss = jnp.zeros(pose_valid.shape, depth.dtype)  # (N, J)
-    pair_coverage = jnp.zeros(pose_valid.shape, depth.dtype)
+    def masked_mean(values, used):  # (N, ...) -> (N,)
+        axes = tuple(range(1, values.ndim))
+        return _safe_divide(jnp.sum(used * values, axis=axes), jnp.sum(used, axis=axes))
+
+    # "mean": one loss per (sample, adjacent frame); "min": one per sample, over the frames' per-pixel minimum.
+    term_shape = pose_ok.shape[:1] if per_pixel_min else pose_ok.shape
+    term_loss = jnp.zeros(term_shape, depth.dtype)
+    term_coverage = jnp.zeros(term_shape, depth.dtype)
     for s in range(levels):
         K_s = scale_intrinsics(K, 0.5 ** s)
-        per_adjacent_loss, per_adjacent_cover = [], []
+        diffs, valids = [], []
         for j in range(num_adjacent):
             warped, valid = inverse_warp(adj_levels[s][:, j], depth_levels[s], K_s, pose[:, j])
+            error, valid = photometric_error(rgb_levels[s], warped, valid, config)
+            diffs.append(error)
+            valids.append(valid * pose_ok[:, j, None, None, None])
+        diff, valid = jnp.stack(diffs, axis=1), jnp.stack(valids, axis=1)  # (N,J,h,w,1)
+        if per_pixel_min:
+            # A pixel occluded or out of view in one adjacent frame is usually visible in another: the
+            # smallest error over the frames is the one that sees it. where(), not a product: inf never
+            # reaches a used value or a gradient.
+            diff = jnp.min(jnp.where(valid > 0, diff, jnp.inf), axis=1)
+            valid = jnp.max(valid, axis=1)
+            diff = jnp.where(valid > 0, diff, 0.0)
             used = empty_levels[s] * valid  # (N,h,w,1)
-            diff = jnp.abs(warped - rgb_levels[s]) * config.intensity_scale
-            count = jnp.sum(used, axis=(1, 2, 3)) * diff.shape[-1]
-            per_adjacent_loss.append(_safe_divide(jnp.sum(used * diff, axis=(1, 2, 3)), count))
-            per_adjacent_cover.append(jnp.mean(used, axis=(1, 2, 3)))
-        pair_loss = pair_loss + jnp.stack(per_adjacent_loss, axis=1) / (2.0 ** s)
+        else:
+            used = empty_levels[s][:, None] * valid  # (N,J,h,w,1)
+            diff = diff.reshape((-1,) + diff.shape[2:])
+            used = used.reshape(diff.shape)
+        term_loss = term_loss + masked_mean(diff, used).reshape(term_shape) / (2.0 ** s)
         if s == 0:
-            pair_coverage = jnp.stack(per_adjacent_cover, axis=1)
-    weight = (pose_valid > 0).astype(depth.dtype)
+            term_coverage = jnp.mean(used, axis=(1, 2, 3)).reshape(term_shape)
+    weight = jnp.max(pose_ok, axis=1) if per_pixel_min else pose_ok
     # where() rather than a product: an invalid pair is exactly zero whatever its warp produced.
-    loss = _safe_divide(jnp.sum(jnp.where(weight > 0, pair_loss, 0.0)), jnp.sum(weight))
-    coverage = _safe_divide(jnp.sum(weight * pair_coverage), jnp.sum(weight))
+    loss = _safe_divide(jnp.sum(jnp.where(weight > 0, term_loss, 0.0)), jnp.sum(weight))
+    coverage = _safe_divide(jnp.sum(weight * term_coverage), jnp.sum(weight))
     return loss, coverage
 
 

@@ -18,6 +18,12 @@ class LossConfig:
     geometry_consistency: bool = True  # ablation: False -> gamma_1 = 0 (no photometric term)
     photometric_scales: int = 4  # scales 1, 2, 4, ... built by 2x2 average pooling, weighted 1/scale
     intensity_scale: float = 255.0  # images are in [0, 1]; the photometric L1 is on rgb * this (255 = paper)
+    # "mean" (paper): each adjacent frame's L1 averaged apart. "min" (not the paper's): per pixel the smallest L1
+    # over the adjacent frames, so a pixel occluded in one frame is judged by a frame that sees it
+    photometric_reduction: str = "mean"
+    # a > 0 (not the paper's; Monodepth2 uses 0.85): the per-pixel error is (1 - a) L1 + a (1 - SSIM) / 2, SSIM over
+    # 3x3 windows, which compares local structure rather than raw intensity; 0 = the paper's L1
+    photometric_ssim: float = 0.0
     step_weights: tuple[float, ...] = ()  # weight per propagation step output (auxiliary loss); () = all 1
     d0_weight: float = 1.0  # weight of Eq. 12 on the raw initial depth D0 (0 = propagation outputs only)
     sparse_holdout: float = 0.0  # fraction of sparse points hidden from the network each step, kept as targets
@@ -34,9 +40,12 @@ class LossConfig:
         checks.positive("intensity_scale")
         checks.at_least(1, "photometric_scales")
         checks.fraction("sparse_holdout")
+        checks.fraction("photometric_ssim", include_one=True)
+        checks.one_of("photometric_reduction", PHOTOMETRIC_REDUCTIONS)
         checks.require("step_weights", all(math.isfinite(w) and w >= 0 for w in self.step_weights),
                        "must be finite weights >= 0")
         return checks.problems
 
 
 SUPERVISION_MODES = ("self", "gt_ceiling")
+PHOTOMETRIC_REDUCTIONS = ("mean", "min")
