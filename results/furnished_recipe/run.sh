@@ -10,14 +10,16 @@
 # no_3d_perception_dilation2: a window of candidates 2 px apart; image_guidance: psi also sees the image; width32:
 # twice the encoder-decoder's width; edge_aware10: the smoothness prior relaxed at image edges;
 # gt_ceiling_long3000 and gt_ceiling_scenes100_long3000: the ground-truth diagnostic at 3000 steps; photometric10:
-# the photometric term 10 times heavier);
+# the photometric term 10 times heavier; min_reprojection: its per-pixel minimum over the adjacent frames;
+# no_photometric: without it; ssim_min: an SSIM error under that minimum; intensity255: the paper's balance of the
+# terms; ssim_min_photometric10: ssim_min 10 times heavier; holdout50: more held-out sparse points);
 # long3000 and its ablations no_3d_perception_long3000 and no_attention_long3000 (3000 steps), also on the test
 # scenes; and `jaxdc reach` of each run on the validation scenes.
 # long3000 is the shipped jaxdc/pretrained/furnished.npz (exported from WORK/runs/long3000 by `jaxdc export`).
 #   bash results/furnished_recipe/run.sh [WORK]     (default WORK = runs/furnished_recipe)
 # Run time on 2 idle cores: about a minute to render (100 scenes: 2.5 min), ~17 min per run (steps6, k16,
-# logit_scale10, mlp32x3: ~30 min; the 3000-step runs about an hour, long6000 and scenes100_long6000 two, the
-# prop_only runs ~15 min), a minute per evaluation, 40 s per reach.
+# logit_scale10, mlp32x3: ~30 min; ssim_min, ssim_min_photometric10: ~20 min; the 3000-step runs about an hour,
+# long6000 and scenes100_long6000 two, the prop_only runs ~15 min), a minute per evaluation, 40 s per reach.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 work="${1:-runs/furnished_recipe}"
@@ -126,12 +128,33 @@ variant gt_ceiling_scenes100_long3000 --set data.root=more --set loss.supervisio
 # After gt_ceiling_scenes100_long3000 pointed at the self-supervised signal: the photometric term 10 times heavier
 # (gamma_1 = 1 instead of 0.1), 1200 steps. Validation only.
 variant photometric10 --set loss.gamma_photometric=1.0
+# The photometric term taken per pixel as the smaller error of the two adjacent frames (loss.photometric_reduction,
+# not the paper's), so that a pixel one frame does not see is judged by the other, 1200 steps. Validation only.
+variant min_reprojection --set 'loss.photometric_reduction="min"'
+# Without the photometric term at all (loss.geometry_consistency=False, the paper's ablation of it), 1200 steps:
+# what it adds on these scenes. Validation only.
+variant no_photometric --set loss.geometry_consistency=False
+# After benchmarks/photometric_signal.py measured that the SSIM error under the per-pixel minimum charges the
+# trained D0 1.70 times the truth's error at depth edges (the paper's L1 mean: 1.23): both (loss.photometric_ssim
+# = 0.85, not the paper's), 1200 steps. Validation only.
+variant ssim_min --set loss.photometric_ssim=0.85 --set 'loss.photometric_reduction="min"'
+# The paper's balance of the terms: the photometric L1 on 0-255 (loss.intensity_scale=255, as configs/nyu.py), 255
+# times the recipe's 1, chosen on the rooms style; 1200 steps. Validation only.
+variant intensity255 --set loss.intensity_scale=255.0
+# And ssim_min with the photometric term 10 times heavier (gamma_1 = 1): the more discriminating error, weighed
+# more; 1200 steps. Validation only.
+variant ssim_min_photometric10 --set loss.photometric_ssim=0.85 --set 'loss.photometric_reduction="min"' \
+    --set loss.gamma_photometric=1.0
+# More of the sparse points held out as targets (loss.sparse_holdout=0.5 instead of 0.2: 250 instead of 100 of the
+# 500 per image supervise D0 where the network sees no point), 1200 steps. Validation only.
+variant holdout50 --set loss.sparse_holdout=0.5
 # Neighbour reach on the validation scenes: the best one step, and T greedy steps, from each run's D0.
 for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perception_seed1 no_3d_perception_seed2 \
     k16 logit_scale10 steps6 no_smoothness gt_ceiling no_d0_loss mlp32x3 long3000 \
     no_3d_perception_long3000 no_attention_long3000 scenes100_long3000 long6000 scenes100_long6000 prop_only \
     prop_only_gt prop_only_gt_2d dilation2 no_3d_perception_dilation2 image_guidance width32 edge_aware10 \
-    gt_ceiling_long3000 gt_ceiling_scenes100_long3000 photometric10; do
+    gt_ceiling_long3000 gt_ceiling_scenes100_long3000 photometric10 min_reprojection no_photometric ssim_min \
+    intensity255 ssim_min_photometric10 holdout50; do
   [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 \
       --out "evals/reach/$name"
 done
