@@ -14,9 +14,11 @@ the L1, and (1 - a) L1 + a (1 - SSIM) / 2 with a = SSIM_WEIGHT) for each depth m
              uniform points of the 16-bit sensor depth (as the dataset's default variant draws them);
   linear     the linear interpolation (`jaxdc.eval.baselines.linear_fill`) of the same points.
 The two frames' errors are reduced per pixel by their mean or their minimum, over the pixels where every warp of
-every depth is valid (for the SSIM error, its whole 3x3 window), and averaged in the edge band (`jaxdc.eval.metrics.depth_edge_band`, EdgeBand defaults) and
-over the rest. The signal of a depth is its error minus the true depth's: what the loss would save by moving it to
-the truth. A reduction whose signal is larger at the edges tells the network more about where the edges are.
+every depth is valid (for the SSIM error, its whole 3x3 window), and averaged in the edge band
+(`jaxdc.eval.metrics.depth_edge_band`, EdgeBand defaults) and over the rest. The signal of a depth is its error minus
+the true depth's: what the loss would save by moving it to the truth. An error and reduction whose signal is larger
+at the edges tells the network more about where the edges are. The scenes are the shipped model's training scenes:
+what its loss saw.
 --quick: one scene at 24x32 (to check that the script runs; its numbers mean nothing).
 
 Writes photometric_signal.json and photometric_signal.md in --out.
@@ -53,9 +55,7 @@ SSIM_WEIGHT = 0.85
 ERRORS = {"L1": LossConfig(intensity_scale=255.0),  # the per-pixel error of each row, on 0-255
           "SSIM": LossConfig(intensity_scale=255.0, photometric_ssim=SSIM_WEIGHT)}
 
-@jax.jit
-def _warp(rgb_j, depth, K, T_ij):
-    return inverse_warp(rgb_j, depth, K, T_ij)
+_warp = jax.jit(inverse_warp)  # one compilation per image size, not one per operation
 
 
 def pair_errors(rgb_i: np.ndarray, rgb_j: np.ndarray, depth: np.ndarray, K: np.ndarray,

@@ -366,7 +366,8 @@ def test_min_reduction_pose_validity_and_finite_gradient():
 
 def test_ssim_dissimilarity_by_hand_jitted_and_eager():
     """Each pixel's 3x3 window (edges reflected) by hand in numpy: SSIM from the window's means, variances and
-    covariance. Tolerance 1e-5 absolute: float32 sums of nine values; a window off by one pixel differs by ~0.1."""
+    covariance. Tolerance 1e-5 absolute: float32 sums of nine values; windows one pixel off differ by up to 0.75,
+    zero padding instead of reflected edges by up to 0.6."""
     rng = np.random.default_rng(4)
     x, y = rng.random((1, 5, 6, 2)).astype(np.float32), rng.random((1, 5, 6, 2)).astype(np.float32)
     px, py = (np.pad(a, ((0, 0), (1, 1), (1, 1), (0, 0)), mode="reflect").astype(np.float64) for a in (x, y))

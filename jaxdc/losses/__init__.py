@@ -12,8 +12,8 @@ Normalisations (every term is a mean, so its size does not depend on the image o
   and warp valid); the scales are summed with weight 1/2^s (s = 0 is full resolution); the pairs are
   averaged with weight pose_valid over the whole batch, so a pair with an invalid pose contributes
   exactly zero and a batch without any valid pose gives exactly zero. With `photometric_reduction =
-  "min"` (not the paper's) each pixel instead takes the smallest channel-mean L1 over the adjacent frames
-  whose pose and warp are valid there, the mean is over the pixels with at least one such frame, and the
+  "min"` (not the paper's) each pixel instead takes the smallest error (`photometric_error`) over the
+  adjacent frames whose pose and warp are valid there, the mean is over the pixels with at least one such frame, and the
   samples are averaged over those with at least one valid pose; with one adjacent frame both are the same.
 - smoothness: the mean over interior pixels (and images) of the two second differences (metres).
 

@@ -18,8 +18,8 @@ class LossConfig:
     geometry_consistency: bool = True  # ablation: False -> gamma_1 = 0 (no photometric term)
     photometric_scales: int = 4  # scales 1, 2, 4, ... built by 2x2 average pooling, weighted 1/scale
     intensity_scale: float = 255.0  # images are in [0, 1]; the photometric L1 is on rgb * this (255 = paper)
-    # "mean" (paper): each adjacent frame's L1 averaged apart. "min" (not the paper's): per pixel the smallest L1
-    # over the adjacent frames, so a pixel occluded in one frame is judged by a frame that sees it
+    # "mean" (paper): each adjacent frame's error averaged apart. "min" (not the paper's): per pixel the smallest
+    # error over the adjacent frames, so a pixel occluded in one frame is judged by a frame that sees it
     photometric_reduction: str = "mean"
     # a > 0 (not the paper's; Monodepth2 uses 0.85): the per-pixel error is (1 - a) L1 + a (1 - SSIM) / 2, SSIM over
     # 3x3 windows, which compares local structure rather than raw intensity; 0 = the paper's L1
