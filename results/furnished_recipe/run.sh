@@ -12,7 +12,8 @@
 # gt_ceiling_long3000 and gt_ceiling_scenes100_long3000: the ground-truth diagnostic at 3000 steps; photometric10:
 # the photometric term 10 times heavier; min_reprojection: its per-pixel minimum over the adjacent frames;
 # no_photometric: without it; ssim_min: an SSIM error under that minimum; intensity255: the paper's balance of the
-# terms; ssim_min_photometric10: ssim_min 10 times heavier; holdout50: more held-out sparse points);
+# terms; ssim_min_photometric10: ssim_min 10 times heavier; holdout50: more held-out sparse points;
+# adjacent4: four adjacent frames);
 # long3000 and its ablations no_3d_perception_long3000 and no_attention_long3000 (3000 steps), also on the test
 # scenes; and `jaxdc reach` of each run on the validation scenes.
 # long3000 is the shipped jaxdc/pretrained/furnished.npz (exported from WORK/runs/long3000 by `jaxdc export`).
@@ -148,13 +149,18 @@ variant ssim_min_photometric10 --set loss.photometric_ssim=0.85 --set 'loss.phot
 # More of the sparse points held out as targets (loss.sparse_holdout=0.5 instead of 0.2: 250 instead of 100 of the
 # 500 per image supervise D0 where the network sees no point), 1200 steps. Validation only.
 variant holdout50 --set loss.sparse_holdout=0.5
+# Four adjacent frames instead of two (i -4, -2, +2, +4; clipped to the sequence), with a pose table of their own
+# pairs, 1200 steps. Validation only.
+[ -f data/poses_train_adjacent4.npz ] || jaxdc poses --data data --split train --workers 2 \
+    --out data/poses_train_adjacent4.npz --set 'data.adjacent_offsets=(-4, -2, 2, 4)'
+variant adjacent4 --set 'data.adjacent_offsets=(-4, -2, 2, 4)' --set data.pose_table=data/poses_train_adjacent4.npz
 # Neighbour reach on the validation scenes: the best one step, and T greedy steps, from each run's D0.
 for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perception_seed1 no_3d_perception_seed2 \
     k16 logit_scale10 steps6 no_smoothness gt_ceiling no_d0_loss mlp32x3 long3000 \
     no_3d_perception_long3000 no_attention_long3000 scenes100_long3000 long6000 scenes100_long6000 prop_only \
     prop_only_gt prop_only_gt_2d dilation2 no_3d_perception_dilation2 image_guidance width32 edge_aware10 \
     gt_ceiling_long3000 gt_ceiling_scenes100_long3000 photometric10 min_reprojection no_photometric ssim_min \
-    intensity255 ssim_min_photometric10 holdout50; do
+    intensity255 ssim_min_photometric10 holdout50 adjacent4; do
   [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 \
       --out "evals/reach/$name"
 done
