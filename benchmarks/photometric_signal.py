@@ -77,12 +77,13 @@ def reduce_frames(errors: np.ndarray, how: str) -> np.ndarray:
     return errors.mean(axis=0) if how == "mean" else errors.min(axis=0)
 
 
-def signal_statistics(scenes: int, height: int, width: int, forward) -> dict:
-    """Per error, reduction and depth the mean error in the edge band and off it (module docstring); pixel counts."""
-    regions = ("edge", "rest")
-    sums = {(kind, how, name, region): 0.0
-            for kind in ERRORS for how in REDUCTIONS for name in DEPTHS for region in regions}
-    counts = {(kind, region): 0 for kind in ERRORS for region in regions}
+def training_frames(scenes: int, height: int, width: int, forward):
+    """Every frame i of the first `scenes` training scenes that has frames i + OFFSETS, with its depth maps.
+
+    Yields (sequence, i, sparse, depths): the rendered `jaxdc.data.synth` sequence, the frame index, the sparse map
+    (H,W) metres of SPARSE_POINTS uniform points of the 16-bit sensor depth, and depths {name: (H,W) metres} for
+    DEPTHS (D0 and final from forward(rgb (1,H,W,3), sparse (1,H,W,1), K (1,3,3)) -> (d0, final) (1,H,W,1)).
+    """
     for scene in range(scenes):
         sequence = render_sequence(scene_seed(SEED, scene), FRAMES, height, width, style="furnished")
         for i in range(-min(OFFSETS), FRAMES - max(OFFSETS)):
@@ -91,25 +92,38 @@ def signal_statistics(scenes: int, height: int, width: int, forward) -> dict:
             sparse = sample_uniform(quantised, SPARSE_POINTS, rng)
             d0, final = forward(sequence.rgb[i][None].astype(np.float32), sparse[None, ..., None].astype(np.float32),
                                 sequence.K[None].astype(np.float32))
-            depths = {"true": sequence.depth[i], "D0": d0[0, ..., 0], "final": final[0, ..., 0],
-                      "linear": linear_fill(sparse)}
-            errors = {kind: {} for kind in ERRORS}
-            valid = {kind: np.ones((height, width), bool) for kind in ERRORS}
-            for name, depth in depths.items():
-                per_frame = [pair_errors(sequence.rgb[i], sequence.rgb[i + offset], depth, sequence.K,
-                                         np.linalg.inv(sequence.cam_to_world[i + offset]) @ sequence.cam_to_world[i])
-                             for offset in OFFSETS]
-                for kind in ERRORS:
-                    errors[kind][name] = np.stack([frame[kind][0] for frame in per_frame])
-                    for frame in per_frame:
-                        valid[kind] &= frame[kind][1]
-            edge = depth_edge_band(sequence.depth[i], sequence.depth[i] > 0, EdgeBand())
+            yield sequence, i, sparse, {"true": sequence.depth[i], "D0": d0[0, ..., 0], "final": final[0, ..., 0],
+                                        "linear": linear_fill(sparse)}
+
+
+def relative_pose(sequence, i: int, j: int) -> np.ndarray:
+    """T_ij (4,4): camera-i to camera-j coordinates, from the sequence's true camera-to-world poses."""
+    return np.linalg.inv(sequence.cam_to_world[j]) @ sequence.cam_to_world[i]
+
+
+def signal_statistics(scenes: int, height: int, width: int, forward) -> dict:
+    """Per error, reduction and depth the mean error in the edge band and off it (module docstring); pixel counts."""
+    regions = ("edge", "rest")
+    sums = {(kind, how, name, region): 0.0
+            for kind in ERRORS for how in REDUCTIONS for name in DEPTHS for region in regions}
+    counts = {(kind, region): 0 for kind in ERRORS for region in regions}
+    for sequence, i, _, depths in training_frames(scenes, height, width, forward):
+        errors = {kind: {} for kind in ERRORS}
+        valid = {kind: np.ones((height, width), bool) for kind in ERRORS}
+        for name, depth in depths.items():
+            per_frame = [pair_errors(sequence.rgb[i], sequence.rgb[i + offset], depth, sequence.K,
+                                     relative_pose(sequence, i, i + offset)) for offset in OFFSETS]
             for kind in ERRORS:
-                for region, mask in (("edge", valid[kind] & edge), ("rest", valid[kind] & ~edge)):
-                    counts[(kind, region)] += int(mask.sum())
-                    for how in REDUCTIONS:
-                        for name in DEPTHS:
-                            sums[(kind, how, name, region)] += float(reduce_frames(errors[kind][name], how)[mask].sum())
+                errors[kind][name] = np.stack([frame[kind][0] for frame in per_frame])
+                for frame in per_frame:
+                    valid[kind] &= frame[kind][1]
+        edge = depth_edge_band(sequence.depth[i], sequence.depth[i] > 0, EdgeBand())
+        for kind in ERRORS:
+            for region, mask in (("edge", valid[kind] & edge), ("rest", valid[kind] & ~edge)):
+                counts[(kind, region)] += int(mask.sum())
+                for how in REDUCTIONS:
+                    for name in DEPTHS:
+                        sums[(kind, how, name, region)] += float(reduce_frames(errors[kind][name], how)[mask].sum())
     return {"scenes": scenes, "frames": FRAMES, "height": height, "width": width, "offsets": list(OFFSETS),
             "ssim_weight": SSIM_WEIGHT,
             "pixels": {kind: {region: counts[(kind, region)] for region in regions} for kind in ERRORS},

@@ -13,14 +13,17 @@
 # the photometric term 10 times heavier; min_reprojection: its per-pixel minimum over the adjacent frames;
 # no_photometric: without it; ssim_min: an SSIM error under that minimum; intensity255: the paper's balance of the
 # terms; ssim_min_photometric10: ssim_min 10 times heavier; holdout50: more held-out sparse points;
-# adjacent4: four adjacent frames);
+# adjacent4: four adjacent frames; photometric25_smoothness001, photometric10_smoothness001 and
+# photometric25_edge_aware10: weights under which the objective ranks the truth first more often; finetune_photometric25_smoothness001 and finetune_recipe: 600 steps from the
+# shipped model with those weights and with the recipe's);
 # long3000 and its ablations no_3d_perception_long3000 and no_attention_long3000 (3000 steps), also on the test
 # scenes; and `jaxdc reach` of each run on the validation scenes.
 # long3000 is the shipped jaxdc/pretrained/furnished.npz (exported from WORK/runs/long3000 by `jaxdc export`).
 #   bash results/furnished_recipe/run.sh [WORK]     (default WORK = runs/furnished_recipe)
 # Run time on 2 idle cores: about a minute to render (100 scenes: 2.5 min), ~17 min per run (steps6, k16,
 # logit_scale10, mlp32x3: ~30 min; ssim_min, ssim_min_photometric10: ~20 min; the 3000-step runs about an hour,
-# long6000 and scenes100_long6000 two, the prop_only runs ~15 min), a minute per evaluation, 40 s per reach.
+# long6000 and scenes100_long6000 two, the prop_only runs ~15 min, the finetune runs ~7 min), a minute per
+# evaluation, 40 s per reach.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 work="${1:-runs/furnished_recipe}"
@@ -154,13 +157,34 @@ variant holdout50 --set loss.sparse_holdout=0.5
 [ -f data/poses_train_adjacent4.npz ] || jaxdc poses --data data --split train --workers 2 \
     --out data/poses_train_adjacent4.npz --set 'data.adjacent_offsets=(-4, -2, 2, 4)'
 variant adjacent4 --set 'data.adjacent_offsets=(-4, -2, 2, 4)' --set data.pose_table=data/poses_train_adjacent4.npz
+# After benchmarks/objective_ranking.py measured that the recipe's Eq. 12 scores linear interpolation and the
+# shipped D0 below the true depth on every training frame (the smoothness term outweighs the photometric one 36-43:1):
+# weights under which the truth scores below both on most frames (gamma_1 = 2.5, gamma_2 = 0.01: 82-85 % of them),
+# and on about half (gamma_1 = 1, gamma_2 = 0.01), 1200 steps. Validation only.
+variant photometric25_smoothness001 --set loss.gamma_photometric=2.5 --set loss.gamma_smoothness=0.01
+variant photometric10_smoothness001 --set loss.gamma_photometric=1.0 --set loss.gamma_smoothness=0.01
+# And gamma_1 = 2.5 with the recipe's gamma_2 kept but relaxed at image edges (loss.smoothness_edge_aware=10; the
+# truth scores below D0 on half the frames), so that textureless surfaces keep the prior. Validation only.
+variant photometric25_edge_aware10 --set loss.gamma_photometric=2.5 --set loss.smoothness_edge_aware=10
+# The same weights from a trained start instead of a random one: 600 steps fine-tuned from the shipped furnished
+# model (long3000) at learning rate 5e-4 (long3000's last), beside the same fine-tune with the recipe's weights as
+# the control for the 600 extra steps. Validation only.
+furnished="$(python -m jaxdc.pretrained furnished)"
+finetune() {  # name, overrides...
+  local name=$1; shift
+  variant "$name" --init "$furnished" --set train.num_steps=600 --set train.learning_rate=5e-4 \
+      --set train.lr_halving_steps=10000 "$@"
+}
+finetune finetune_photometric25_smoothness001 --set loss.gamma_photometric=2.5 --set loss.gamma_smoothness=0.01
+finetune finetune_recipe
 # Neighbour reach on the validation scenes: the best one step, and T greedy steps, from each run's D0.
 for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perception_seed1 no_3d_perception_seed2 \
     k16 logit_scale10 steps6 no_smoothness gt_ceiling no_d0_loss mlp32x3 long3000 \
     no_3d_perception_long3000 no_attention_long3000 scenes100_long3000 long6000 scenes100_long6000 prop_only \
     prop_only_gt prop_only_gt_2d dilation2 no_3d_perception_dilation2 image_guidance width32 edge_aware10 \
     gt_ceiling_long3000 gt_ceiling_scenes100_long3000 photometric10 min_reprojection no_photometric ssim_min \
-    intensity255 ssim_min_photometric10 holdout50 adjacent4; do
+    intensity255 ssim_min_photometric10 holdout50 adjacent4 photometric25_smoothness001 \
+    photometric10_smoothness001 photometric25_edge_aware10 finetune_photometric25_smoothness001 finetune_recipe; do
   [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 \
       --out "evals/reach/$name"
 done
