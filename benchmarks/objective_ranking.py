@@ -1,6 +1,6 @@
-"""Does the training objective rank the true depth first? Eq. 12 as the synthetic recipe weighs it (and as each
-variant of the furnished study does), evaluated on the true depth, on the true depth blurred, and on the shipped
-model's and linear interpolation's depths, on the shipped model's training scenes.
+"""Does the training objective rank the true depth first? Eq. 12 as the synthetic recipe weighs it (and as each of
+VARIANTS does), evaluated on the true depth, on the true depth blurred, and on the shipped model's and linear
+interpolation's depths, on the shipped model's training scenes.
 
     python benchmarks/objective_ranking.py [--out results/objective_ranking] [--quick]
 
@@ -47,7 +47,8 @@ from jaxdc.pretrained import load_shipped_model  # noqa: E402
 
 SCENES, HEIGHT, WIDTH = 10, 96, 128
 BLURS = (0.5, 1.0, 2.0, 4.0)  # Gaussian sigma, pixels
-# name -> overrides of the recipe's LossConfig: the loss variants of results/furnished_recipe (same names)
+# name -> overrides of the recipe's LossConfig, named as results/furnished_recipe's runs of the same loss (smoothness001
+# and photometric25 were evaluated here only, never trained)
 VARIANTS = {"recipe": {}, "no_photometric": {"geometry_consistency": False},
             "photometric10": {"gamma_photometric": 1.0}, "intensity255": {"intensity_scale": 255.0},
             "ssim_min": {"photometric_ssim": 0.85, "photometric_reduction": "min"},

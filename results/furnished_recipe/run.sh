@@ -15,7 +15,7 @@
 # terms; ssim_min_photometric10: ssim_min 10 times heavier; holdout50: more held-out sparse points;
 # adjacent4: four adjacent frames; photometric25_smoothness001, photometric10_smoothness001 and
 # photometric25_edge_aware10: weights under which the objective ranks the truth first more often; finetune_photometric25_smoothness001 and finetune_recipe: 600 steps from the
-# shipped model with those weights and with the recipe's);
+# shipped model with those weights and with the recipe's; long3000_seed1: long3000 with seed 1);
 # long3000 and its ablations no_3d_perception_long3000 and no_attention_long3000 (3000 steps), also on the test
 # scenes; and `jaxdc reach` of each run on the validation scenes.
 # long3000 is the shipped jaxdc/pretrained/furnished.npz (exported from WORK/runs/long3000 by `jaxdc export`).
@@ -177,6 +177,9 @@ finetune() {  # name, overrides...
 }
 finetune finetune_photometric25_smoothness001 --set loss.gamma_photometric=2.5 --set loss.gamma_smoothness=0.01
 finetune finetune_recipe
+# long3000 again with seed 1 (initialisation and data order): how far two seeds of the shipped recipe differ, a
+# yardstick for long3000's validation numbers; it adopts nothing. Validation only.
+variant long3000_seed1 --set seed=1 --set train.num_steps=3000 --set train.lr_halving_steps=1875
 # Neighbour reach on the validation scenes: the best one step, and T greedy steps, from each run's D0.
 for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perception_seed1 no_3d_perception_seed2 \
     k16 logit_scale10 steps6 no_smoothness gt_ceiling no_d0_loss mlp32x3 long3000 \
@@ -184,7 +187,8 @@ for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perce
     prop_only_gt prop_only_gt_2d dilation2 no_3d_perception_dilation2 image_guidance width32 edge_aware10 \
     gt_ceiling_long3000 gt_ceiling_scenes100_long3000 photometric10 min_reprojection no_photometric ssim_min \
     intensity255 ssim_min_photometric10 holdout50 adjacent4 photometric25_smoothness001 \
-    photometric10_smoothness001 photometric25_edge_aware10 finetune_photometric25_smoothness001 finetune_recipe; do
+    photometric10_smoothness001 photometric25_edge_aware10 finetune_photometric25_smoothness001 finetune_recipe \
+    long3000_seed1; do
   [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 \
       --out "evals/reach/$name"
 done
