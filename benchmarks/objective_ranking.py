@@ -59,6 +59,7 @@ VARIANTS = {"recipe": {}, "no_photometric": {"geometry_consistency": False},
             "photometric25": {"gamma_photometric": 2.5},
             "photometric25_edge_aware10": {"gamma_photometric": 2.5, "smoothness_edge_aware": 10.0}}
 TERMS = ("sparse_mse", "photometric", "smoothness")
+KEYS = ("loss",) + TERMS  # what `objective_terms` returns, in this order in the per-frame rows
 
 
 def depth_names() -> list[str]:
@@ -72,10 +73,10 @@ def blurred(depth: np.ndarray, sigma: float) -> np.ndarray:
 
 @functools.partial(jax.jit, static_argnames="config")
 def objective_terms(depth, batch, config: LossConfig) -> dict:
-    """Eq. 12 of one depth (N,H,W,1) by `total_loss` (the training loss itself): {"loss", *TERMS} scalars."""
+    """Eq. 12 of one depth (N,H,W,1) by `total_loss` (the training loss itself): {KEYS} scalars."""
     config = dataclasses.replace(config, d0_weight=0.0, step_weights=())
     _, metrics = total_loss({"d0": depth, "depths": depth[None]}, batch, config)
-    return {key: metrics[key] for key in ("loss",) + TERMS}
+    return {key: metrics[key] for key in KEYS}
 
 
 def frame_batch(sequence, i: int, sparse: np.ndarray) -> dict:
@@ -84,7 +85,6 @@ def frame_batch(sequence, i: int, sparse: np.ndarray) -> dict:
     return {"rgb": jnp.asarray(sequence.rgb[i][None], jnp.float32),
             "rgb_adj": jnp.asarray(np.stack([sequence.rgb[j] for j in adjacent])[None], jnp.float32),
             "sparse": jnp.asarray(sparse[None, ..., None], jnp.float32),
-            "gt": jnp.asarray(sequence.depth[i][None, ..., None], jnp.float32),
             "K": jnp.asarray(sequence.K[None], jnp.float32),
             "pose": jnp.asarray(np.stack([relative_pose(sequence, i, j) for j in adjacent])[None], jnp.float32),
             "pose_valid": jnp.ones((1, len(adjacent)), jnp.float32)}
@@ -97,7 +97,7 @@ def ranking_statistics(scenes: int, height: int, width: int, forward, base: Loss
     weights used."""
     configs = {name: dataclasses.replace(base, **overrides) for name, overrides in variants.items()}
     names = depth_names()
-    rows = {variant: {name: [] for name in names} for variant in configs}  # per frame: (loss, *terms)
+    rows = {variant: {name: [] for name in names} for variant in configs}  # per frame: KEYS
     frames = 0
     for sequence, i, sparse, depths in training_frames(scenes, height, width, forward):
         frames += 1
@@ -107,7 +107,7 @@ def ranking_statistics(scenes: int, height: int, width: int, forward, base: Loss
         for variant, config in configs.items():
             for name in names:
                 terms = objective_terms(jnp.asarray(depths[name][None, ..., None], jnp.float32), batch, config)
-                rows[variant][name].append([float(terms[key]) for key in ("loss",) + TERMS])
+                rows[variant][name].append([float(terms[key]) for key in KEYS])
     result = {"scenes": scenes, "frames": frames, "height": height, "width": width, "offsets": list(OFFSETS),
               "blurs": list(BLURS), "variants": {}}
     for variant, config in configs.items():
@@ -122,7 +122,7 @@ def ranking_statistics(scenes: int, height: int, width: int, forward, base: Loss
         result["variants"][variant] = {
             "overrides": variants[variant], "weights": {"sparse_mse": config.sparse_weight, "photometric": gamma_1,
                                                         "smoothness": config.gamma_smoothness},
-            "truth": {key: float(truth[:, t].mean()) for t, key in enumerate(("loss",) + TERMS)},
+            "truth": {key: float(truth[:, t].mean()) for t, key in enumerate(KEYS)},
             "depths": by_depth}
     return result
 
