@@ -47,8 +47,8 @@ from jaxdc.pretrained import load_shipped_model  # noqa: E402
 
 SCENES, HEIGHT, WIDTH = 10, 96, 128
 BLURS = (0.5, 1.0, 2.0, 4.0)  # Gaussian sigma, pixels
-# name -> overrides of the recipe's LossConfig, named as results/furnished_recipe's runs of the same loss (smoothness001
-# and photometric25 were evaluated here only, never trained)
+# name -> overrides of the recipe's LossConfig, named as results/furnished_recipe's runs of the same loss (smoothness001,
+# photometric25, robust003, robust03 and robust1 were evaluated here only, never trained)
 VARIANTS = {"recipe": {}, "no_photometric": {"geometry_consistency": False},
             "photometric10": {"gamma_photometric": 1.0}, "intensity255": {"intensity_scale": 255.0},
             "ssim_min": {"photometric_ssim": 0.85, "photometric_reduction": "min"},
@@ -57,7 +57,10 @@ VARIANTS = {"recipe": {}, "no_photometric": {"geometry_consistency": False},
             "photometric10_smoothness001": {"gamma_photometric": 1.0, "gamma_smoothness": 0.01},
             "photometric25_smoothness001": {"gamma_photometric": 2.5, "gamma_smoothness": 0.01},
             "photometric25": {"gamma_photometric": 2.5},
-            "photometric25_edge_aware10": {"gamma_photometric": 2.5, "smoothness_edge_aware": 10.0}}
+            "photometric25_edge_aware10": {"gamma_photometric": 2.5, "smoothness_edge_aware": 10.0},
+            "robust003": {"smoothness_robust": 0.003}, "robust01": {"smoothness_robust": 0.01},
+            "robust03": {"smoothness_robust": 0.03}, "robust1": {"smoothness_robust": 0.1},
+            "photometric10_robust01": {"gamma_photometric": 1.0, "smoothness_robust": 0.01}}
 TERMS = ("sparse_mse", "photometric", "smoothness")
 KEYS = ("loss",) + TERMS  # what `objective_terms` returns, in this order in the per-frame rows
 

@@ -96,6 +96,36 @@ def test_edge_aware_smoothness_by_hand_and_only_at_image_edges():
     np.testing.assert_allclose(total["smoothness"], plain * np.exp(-alpha * 0.3), rtol=1e-6)
 
 
+def test_robust_smoothness_by_hand_and_it_prefers_a_sharp_step_to_a_blurred_one():
+    """tau log(1 + |s| / tau) per second difference: the 1 m step of the edge-aware test costs tau log(1 + 1 / tau) at
+    each of its two terms per row. It is the plain term where |s| << tau (a gentle curve, and a huge tau), and it
+    reverses the plain term's preference: the plain term charges the step 5x its Gaussian blur (sigma 2 px), the
+    robust one charges the blur more (the blurred step: the cumulative sum of a sampled Gaussian)."""
+    tau = 0.01
+    depth = np.ones((1, 8, 8, 1), np.float32)
+    depth[:, :, 4:] = 2.0
+    smooth_jit = jax.jit(smoothness_loss, static_argnames=("edge_aware", "robust"))
+    for fn in (smoothness_loss, smooth_jit):
+        np.testing.assert_allclose(fn(depth, robust=tau), 2.0 * 6 * tau * np.log1p(1.0 / tau) / 36, rtol=1e-6)
+        np.testing.assert_allclose(fn(depth, robust=1e4), fn(depth), rtol=1e-4)
+    u = np.arange(32, dtype=np.float32)
+    curve = (1e-4 * (u - 16.0) ** 2)[None, None, :, None] * np.ones((1, 6, 1, 1), np.float32)  # |s| = 2e-4 << tau
+    np.testing.assert_allclose(smoothness_loss(curve, robust=tau), smoothness_loss(curve), rtol=2e-2)
+    gauss = np.exp(-0.5 * ((u - 15.5) / 2.0) ** 2)
+    blurred_step = 1.0 + np.cumsum(gauss) / gauss.sum()  # 1 m -> 2 m over ~8 columns around 15.5
+    sharp_step = np.where(u < 16, 1.0, 2.0)
+    sharp, blur = (np.broadcast_to(row[None, None, :, None], (1, 16, 32, 1)).astype(np.float32)
+                   for row in (sharp_step, blurred_step))
+    assert float(smoothness_loss(sharp)) > 4 * float(smoothness_loss(blur))  # the plain term: the control
+    assert float(smoothness_loss(sharp, robust=tau)) < 0.7 * float(smoothness_loss(blur, robust=tau))
+    total = total_loss({"d0": jnp.asarray(depth), "depths": jnp.asarray(depth)[None]},
+                       {"rgb": np.zeros((1, 8, 8, 3), np.float32), "sparse": np.zeros_like(depth),
+                        "pose_valid": np.ones((1, 1), np.float32)},
+                       dataclasses.replace(SMALL, geometry_consistency=False, smoothness_robust=tau))[1]
+    np.testing.assert_allclose(total["smoothness"], smoothness_loss(depth, robust=tau), rtol=1e-6)
+    assert LossConfig(smoothness_robust=-0.01).problems() and not LossConfig(smoothness_robust=tau).problems()
+
+
 def test_photometric_by_hand_with_identity_pose():
     """Identity pose: the warp samples rgb_j at (nearly) integer pixels, so each scale is a masked mean of
     |rgb_j - rgb_i| over the pixels whose footprint has no sparse depth and whose warp is valid."""

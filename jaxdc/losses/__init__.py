@@ -155,19 +155,28 @@ def photometric_loss(depth: jax.Array, rgb: jax.Array, rgb_adj: jax.Array, spars
     return _photometric_terms(depth, rgb, rgb_adj, sparse, K, pose, pose_valid, config)[0]
 
 
-def smoothness_loss(depth: jax.Array, rgb: jax.Array | None = None, edge_aware: float = 0.0) -> jax.Array:
+def smoothness_loss(depth: jax.Array, rgb: jax.Array | None = None, edge_aware: float = 0.0,
+                    robust: float = 0.0) -> jax.Array:
     """Eq. 11: mean over interior pixels of |2 d_c - d_l - d_r| + |2 d_c - d_u - d_d| (metres).
 
     depth: (N,H,W,1), H and W >= 3. Zero for any depth that is affine in (u, v) (a fronto-parallel
-    plane, a ramp). With edge_aware = alpha > 0 (a deviation from the paper, off by default) each second
-    difference is weighted by exp(-alpha * g), g the channel mean of |I_r - I_l| / 2 (or |I_d - I_u| / 2)
-    of rgb (N,H,W,3) in [0, 1] over the same three pixels: an image edge frees the depth to jump there.
-    Why: the plain term is cheaper for a blurred depth step than for a sharp one (a step of height h
-    costs 2h per image row, a ramp over w pixels 2h / w), so it pulls every occlusion edge towards a ramp.
+    plane, a ramp). The plain term is cheaper for a blurred depth step than for a sharp one (a step of
+    height h costs 2h per image row, a ramp over w pixels 2h / w), so it pulls every occlusion edge towards
+    a ramp. Two deviations from the paper, both off by default, loosen that pull:
+      edge_aware = alpha > 0: each second difference is weighted by exp(-alpha * g), g the channel mean of
+        |I_r - I_l| / 2 (or |I_d - I_u| / 2) of rgb (N,H,W,3) in [0, 1] over the same three pixels: an image
+        edge frees the depth to jump there;
+      robust = tau > 0 (metres): each second difference s costs tau log(1 + |s| / tau) instead of |s|. Where
+        |s| << tau that is |s| (surfaces are held as flat as before); a step of h >> tau costs ~2 tau log(h / tau)
+        per row, and spreading it over w pixels no longer makes it much cheaper, a blur over many pixels even
+        dearer. Its gradient, 1 / (1 + |s| / tau), fades at a jump instead of pulling it flat.
     """
     centre = depth[:, 1:-1, 1:-1]
     horizontal = jnp.abs(2.0 * centre - depth[:, 1:-1, :-2] - depth[:, 1:-1, 2:])
     vertical = jnp.abs(2.0 * centre - depth[:, :-2, 1:-1] - depth[:, 2:, 1:-1])
+    if robust > 0:
+        horizontal = robust * jnp.log1p(horizontal / robust)
+        vertical = robust * jnp.log1p(vertical / robust)
     if edge_aware > 0:
         if rgb is None:
             raise ValueError("smoothness_loss: edge_aware > 0 needs the image (rgb)")
@@ -219,7 +228,7 @@ def total_loss(outputs: dict, batch: dict, config: LossConfig) -> tuple[jax.Arra
 
     def terms(depth):
         mse = sparse_mse(depth, batch["sparse"])
-        smooth = smoothness_loss(depth, batch["rgb"], config.smoothness_edge_aware)
+        smooth = smoothness_loss(depth, batch["rgb"], config.smoothness_edge_aware, config.smoothness_robust)
         gt_mse = sparse_mse(depth, batch["gt"]) if ceiling else jnp.zeros((), depth.dtype)
         if config.geometry_consistency and not ceiling:
             photo, coverage = _photometric_terms(depth, batch["rgb"], batch["rgb_adj"], batch["sparse"],

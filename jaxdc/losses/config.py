@@ -15,6 +15,9 @@ class LossConfig:
     gamma_smoothness: float = 0.1  # gamma_2 of Eq. 12
     # alpha > 0: Eq. 11's second differences weighted by exp(-alpha |image gradient|) (not the paper's; 0 = paper)
     smoothness_edge_aware: float = 0.0
+    # tau > 0 (not the paper's): each second difference s costs tau log(1 + |s| / tau) instead of |s| (metres; tau in
+    # metres), so a sharp depth step costs about as much as a ramp; 0 = the paper's |s|
+    smoothness_robust: float = 0.0
     geometry_consistency: bool = True  # ablation: False -> gamma_1 = 0 (no photometric term)
     photometric_scales: int = 4  # scales 1, 2, 4, ... built by 2x2 average pooling, weighted 1/scale
     intensity_scale: float = 255.0  # images are in [0, 1]; the photometric L1 is on rgb * this (255 = paper)
@@ -36,7 +39,7 @@ class LossConfig:
         checked by `jaxdc.config.check_supervision`, which also knows the paper-recipe rule)."""
         checks = FieldChecks("loss", self)
         checks.non_negative("sparse_weight", "gamma_photometric", "gamma_smoothness", "d0_weight",
-                           "smoothness_edge_aware")
+                           "smoothness_edge_aware", "smoothness_robust")
         checks.positive("intensity_scale")
         checks.at_least(1, "photometric_scales")
         checks.fraction("sparse_holdout")
