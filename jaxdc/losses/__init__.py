@@ -54,9 +54,12 @@ def sparse_mse(depth: jax.Array, sparse: jax.Array) -> jax.Array:
 
 def _box3(x: jax.Array) -> jax.Array:
     """Mean over each pixel's 3x3 window, edges reflected: (N,H,W,C) -> (N,H,W,C)."""
-    padded = jnp.pad(x, ((0, 0), (1, 1), (1, 1), (0, 0)), mode="reflect")
+    # Separable: a 3-tap mean along rows, then along columns (6 shifted reads instead of 9).
     height, width = x.shape[1], x.shape[2]
-    return sum(padded[:, dy:dy + height, dx:dx + width] for dy in range(3) for dx in range(3)) / 9.0
+    rows = jnp.pad(x, ((0, 0), (1, 1), (0, 0), (0, 0)), mode="reflect")
+    x = (rows[:, :height] + rows[:, 1:height + 1] + rows[:, 2:]) / 3.0
+    columns = jnp.pad(x, ((0, 0), (0, 0), (1, 1), (0, 0)), mode="reflect")
+    return (columns[:, :, :width] + columns[:, :, 1:width + 1] + columns[:, :, 2:]) / 3.0
 
 
 def ssim_dissimilarity(x: jax.Array, y: jax.Array) -> jax.Array:

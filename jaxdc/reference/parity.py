@@ -131,6 +131,16 @@ def near_tie_pixels(scene: dict, k: int, radius: int, dilation: int = 1, rel: fl
     return filled[..., k] & (gap < rel)
 
 
+# The loss options that are not the paper's: name -> (LossConfig fields, the term they change).
+LOSS_OPTIONS = {
+    "SSIM error": ({"photometric_ssim": 0.85}, "photometric"),
+    "per-pixel minimum": ({"photometric_reduction": "min"}, "photometric"),
+    "SSIM error, per-pixel minimum": ({"photometric_ssim": 0.85, "photometric_reduction": "min"}, "photometric"),
+    "edge-aware": ({"smoothness_edge_aware": 10.0}, "smoothness"),
+    "robust": ({"smoothness_robust": 0.01}, "smoothness"),
+}
+
+
 def _loss_functions(config: losses.LossConfig):
     """name -> (JAX loss of depth, torch loss of depth) on a fixed scene."""
     def photometric(module, scene, depth, to):
@@ -140,14 +150,18 @@ def _loss_functions(config: losses.LossConfig):
     return {
         "sparse_mse": lambda module, scene, depth, to: module.sparse_mse(depth, to(scene["sparse"])),
         "photometric": photometric,
-        "smoothness": lambda module, scene, depth, to: module.smoothness_loss(depth),
+        "smoothness": lambda module, scene, depth, to: module.smoothness_loss(
+            depth, to(scene["rgb"]), config.smoothness_edge_aware, config.smoothness_robust),
     }
 
 
-def case_losses(scene: dict, config: losses.LossConfig) -> dict[str, tuple[tuple, tuple]]:
-    """name -> ((value, d loss / d depth) JAX, (value, gradient) torch) of the three terms at the prediction."""
+def case_losses(scene: dict, config: losses.LossConfig,
+                terms: tuple[str, ...] = ("sparse_mse", "photometric", "smoothness")) -> dict[str, tuple[tuple, tuple]]:
+    """name -> ((value, d loss / d depth) JAX, (value, gradient) torch) of the named terms at the prediction."""
     results = {}
-    for name, fn in _loss_functions(config).items():
+    functions = _loss_functions(config)
+    for name in terms:
+        fn = functions[name]
         # jit: one compilation instead of one per primitive (eager JAX compiles every op).
         value, grad = jax.jit(jax.value_and_grad(lambda d: fn(losses, scene, d, jnp.asarray)))(
             jnp.asarray(scene["prediction"]))
@@ -163,12 +177,13 @@ def case_total_loss(scene: dict, config: losses.LossConfig, steps: int = 3) -> t
     rng = np.random.default_rng(1)
     depths = scene["depth"][None] * rng.uniform(0.95, 1.05, (steps,) + scene["depth"].shape)
     depths = depths.astype(np.float32)
-    keys = ("rgb", "sparse", "K", "rgb_adj", "pose", "pose_valid")
+    batch = {key: scene[key] for key in ("rgb", "sparse", "K", "rgb_adj", "pose", "pose_valid")}
+    batch["gt"] = scene["depth"]  # read only by the gt_ceiling diagnostic
     ours, _ = jax.jit(losses.total_loss, static_argnums=2)(
         {"d0": jnp.asarray(scene["depth"]), "depths": jnp.asarray(depths)},
-        {key: jnp.asarray(scene[key]) for key in keys}, config)
+        {key: jnp.asarray(value) for key, value in batch.items()}, config)
     theirs = ref_losses.total_loss({"d0": _t(scene["depth"]), "depths": _t(depths)},
-                                   {key: _t(scene[key]) for key in keys}, config)
+                                   {key: _t(value) for key, value in batch.items()}, config)
     return float(ours), float(theirs)
 
 
@@ -344,6 +359,10 @@ def run_parity(height: int, width: int, seed: int = 0, batch: int = 1) -> list[C
         rows.append(Comparison(f"d {name} / d depth", "relative", relative(grad, ref_grad), RELATIVE_TOL))
     rows.append(Comparison("total_loss (3 steps)", "relative", relative(*case_total_loss(steep, config)),
                            RELATIVE_TOL))
+    for option, (fields, term) in LOSS_OPTIONS.items():
+        (value, grad), (ref_value, ref_grad) = case_losses(steep, losses.LossConfig(**fields), (term,))[term]
+        rows.append(Comparison(f"{term} loss ({option})", "relative", relative(value, ref_value), RELATIVE_TOL))
+        rows.append(Comparison(f"d {term} / d depth ({option})", "relative", relative(grad, ref_grad), RELATIVE_TOL))
     ours, theirs = case_metrics(steep)
     worst = max(relative(a, b) for a, b in zip(ours, theirs))  # per metric: they have different units
     rows.append(Comparison("metrics (nyu, worst of 8)", "relative", worst, RELATIVE_TOL))
