@@ -24,7 +24,6 @@ Writes objective_ranking.json and objective_ranking.md in --out.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import functools
 import os
@@ -36,16 +35,11 @@ import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from photometric_signal import OFFSETS, SEED, relative_pose, training_frames  # noqa: E402  (a sibling script)
+from photometric_signal import OFFSETS, SEED, relative_pose, run_study, training_frames  # noqa: E402  (a sibling script)
 
-from jaxdc.bench.measure import machine_info  # noqa: E402
-from jaxdc.bench.report import save_results  # noqa: E402
 from jaxdc.config import load_config  # noqa: E402
-from jaxdc.eval.evaluate import make_forward  # noqa: E402
 from jaxdc.losses import LossConfig, total_loss  # noqa: E402
-from jaxdc.pretrained import load_shipped_model  # noqa: E402
 
-SCENES, HEIGHT, WIDTH = 10, 96, 128
 BLURS = (0.5, 1.0, 2.0, 4.0)  # Gaussian sigma, pixels
 # name -> overrides of the recipe's LossConfig, named as results/furnished_recipe's runs of the same loss (smoothness001,
 # photometric25, robust003, robust03 and robust1 were evaluated here only, never trained)
@@ -159,18 +153,10 @@ def ranking_markdown(result: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="results/objective_ranking")
-    parser.add_argument("--quick", action="store_true", help="one scene at 24x32")
-    args = parser.parse_args(argv)
-    scenes, height, width = (1, 24, 32) if args.quick else (SCENES, HEIGHT, WIDTH)
-    model, _, provenance = load_shipped_model("furnished")
-    result = ranking_statistics(scenes, height, width, make_forward(model), load_config("synthetic").loss)
-    result["model"] = provenance
-    markdown = ranking_markdown(result)
-    save_results({"machine": machine_info(), "result": result}, markdown, args.out, "objective_ranking")
-    print(markdown)
-    return 0
+    loss = load_config("synthetic").loss
+    return run_study(argv, __doc__.splitlines()[0], "objective_ranking",
+                     lambda scenes, height, width, forward: ranking_statistics(scenes, height, width, forward, loss),
+                     ranking_markdown)
 
 
 if __name__ == "__main__":

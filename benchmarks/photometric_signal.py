@@ -156,19 +156,26 @@ def signal_markdown(result: dict) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="results/photometric_signal")
+def run_study(argv: list[str] | None, description: str, name: str, statistics, markdown) -> int:
+    """The command line this script and its siblings share: `statistics(scenes, height, width, forward)`
+    of the shipped furnished model (a dict), saved with the machine and the model's provenance as NAME.json
+    and `markdown(result)` as NAME.md under --out (default results/NAME); --quick: one scene at 24x32."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--out", default=f"results/{name}")
     parser.add_argument("--quick", action="store_true", help="one scene at 24x32")
     args = parser.parse_args(argv)
     scenes, height, width = (1, 24, 32) if args.quick else (SCENES, HEIGHT, WIDTH)
     model, _, provenance = load_shipped_model("furnished")
-    result = signal_statistics(scenes, height, width, make_forward(model))
+    result = statistics(scenes, height, width, make_forward(model))
     result["model"] = provenance
-    markdown = signal_markdown(result)
-    save_results({"machine": machine_info(), "result": result}, markdown, args.out, "photometric_signal")
-    print(markdown)
+    text = markdown(result)
+    save_results({"machine": machine_info(), "result": result}, text, args.out, name)
+    print(text)
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_study(argv, __doc__.splitlines()[0], "photometric_signal", signal_statistics, signal_markdown)
 
 
 if __name__ == "__main__":
