@@ -18,7 +18,7 @@
 # shipped model with those weights and with the recipe's; long3000_seed1: long3000 with seed 1; robust01 and
 # photometric10_robust01: a smoothness prior that charges a jump logarithmically;
 # scenes100_long3000_photometric10_smoothness001 and scenes100_long3000_photometric10_robust01: those two losses on
-# 100 scenes, 3000 steps);
+# 100 scenes, 3000 steps; long3000_photometric10_smoothness001: the first of them on the 25 scenes);
 # long3000 and its ablations no_3d_perception_long3000 and no_attention_long3000 (3000 steps), also on the test
 # scenes; and `jaxdc reach` of each run on the validation scenes.
 # long3000 is the shipped jaxdc/pretrained/furnished.npz (exported from WORK/runs/long3000 by `jaxdc export`).
@@ -200,6 +200,11 @@ variant scenes100_long3000_photometric10_smoothness001 --set data.root=more --se
 # The same rule. Validation only.
 variant scenes100_long3000_photometric10_robust01 --set data.root=more --set train.num_steps=3000 \
     --set train.lr_halving_steps=1875 --set loss.smoothness_robust=0.01 --set loss.gamma_photometric=1.0
+# And the 48 % loss at the long3000 schedule on long3000's own 25 scenes, where the recipe's weights made the shipped
+# model: is the 100-scene gain over the recipe a gain of the loss, or of the loss with more data? The same rule.
+# Validation only.
+variant long3000_photometric10_smoothness001 --set train.num_steps=3000 --set train.lr_halving_steps=1875 \
+    --set loss.gamma_photometric=1.0 --set loss.gamma_smoothness=0.01
 # Neighbour reach on the validation scenes: the best one step, and T greedy steps, from each run's D0.
 for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perception_seed1 no_3d_perception_seed2 \
     k16 logit_scale10 steps6 no_smoothness gt_ceiling no_d0_loss mlp32x3 long3000 \
@@ -209,7 +214,7 @@ for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perce
     intensity255 ssim_min_photometric10 holdout50 adjacent4 photometric25_smoothness001 \
     photometric10_smoothness001 photometric25_edge_aware10 finetune_photometric25_smoothness001 finetune_recipe \
     long3000_seed1 robust01 photometric10_robust01 scenes100_long3000_photometric10_smoothness001 \
-    scenes100_long3000_photometric10_robust01; do
+    scenes100_long3000_photometric10_robust01 long3000_photometric10_smoothness001; do
   [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 \
       --out "evals/reach/$name"
 done

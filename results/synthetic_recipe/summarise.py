@@ -33,7 +33,8 @@ RUNS = ("full", "no_attention", "no_3d_perception", "full_seed1", "no_3d_percept
         "holdout50", "adjacent4", "photometric25_smoothness001", "photometric10_smoothness001",
         "photometric25_edge_aware10", "finetune_photometric25_smoothness001", "finetune_recipe",
         "long3000_seed1", "robust01", "photometric10_robust01",
-        "scenes100_long3000_photometric10_smoothness001", "scenes100_long3000_photometric10_robust01")
+        "scenes100_long3000_photometric10_smoothness001", "scenes100_long3000_photometric10_robust01",
+        "long3000_photometric10_smoothness001")
 # The runs whose test evaluation is read against the learning targets, each with its 3-D ablation: the recipe,
 # and the one change of it chosen on the validation scenes (training length, furnished style).
 TARGET_RUNS = {"full": "no_3d_perception", "long3000": "no_3d_perception_long3000"}
