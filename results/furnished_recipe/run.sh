@@ -219,3 +219,21 @@ for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perce
       --out "evals/reach/$name"
 done
 python "$here/../synthetic_recipe/summarise.py" .
+# The recipe at a larger image size, 144x192 (2.25 times the pixels; the same scenes, cameras and 500 sparse points,
+# so the 7 x 7 window covers a smaller part of the scene): data144 and val144 render data's and val's scenes at that
+# size. Evaluated on val144 against the baselines at the same size, so it is compared with the 96x128 runs through
+# its ratios (RMSE to linear interpolation's, propagation over its D0), not its metres; summarise.py leaves it out of
+# its tables. Rule fixed before the result: taken further (3000 steps, with its 3-D ablation) only if its RMSE is a
+# smaller fraction of linear's than every seed of full's (0.887-0.921 x) and its propagation improves its D0 by at
+# least 1.5 % (twice any 1200-step seed's). Validation only. ~45 min.
+[ -d data144 ] || jaxdc synth --style furnished --out data144 --scenes 30 --frames 8 --height 144 --width 192 --seed 0 \
+    --test-scenes 5
+[ -d val144 ] || jaxdc synth --style furnished --out val144 --scenes 10 --frames 8 --height 144 --width 192 --seed 1 \
+    --test-scenes 5
+[ -f data144/poses_train.npz ] || jaxdc poses --data data144 --split train --workers 2
+[ -d runs/size144x192/checkpoints ] || jaxdc train --config synthetic --set data.root=data144 --set data.height=144 \
+    --set data.width=192 --set train.workdir=runs/size144x192
+[ -f evals/val144/size144x192/results.json ] || jaxdc eval --checkpoint runs/size144x192 --data val144 \
+    --out evals/val144/size144x192
+[ -f evals/reach144/size144x192/reach.json ] || jaxdc reach --checkpoint runs/size144x192 --data val144 --k 8,16 \
+    --out evals/reach144/size144x192
