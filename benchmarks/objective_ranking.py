@@ -35,7 +35,8 @@ import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from photometric_signal import OFFSETS, SEED, relative_pose, run_study, training_frames  # noqa: E402  (a sibling script)
+# A sibling script: its frames, poses and command line.
+from photometric_signal import OFFSETS, SEED, relative_pose, run_study, training_frames  # noqa: E402
 
 from jaxdc.config import load_config  # noqa: E402
 from jaxdc.losses import LossConfig, total_loss  # noqa: E402

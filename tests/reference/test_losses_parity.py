@@ -48,7 +48,8 @@ def test_loss_options_match_and_the_tolerance_tells_them_from_the_paper_terms(to
     np.testing.assert_allclose(value, ref_value, rtol=parity.RELATIVE_TOL)
     np.testing.assert_allclose(grad, ref_grad, rtol=0, atol=parity.RELATIVE_TOL * np.abs(ref_grad).max())
     # Control: a reference that ignored the option (the paper's term) would fail the same tolerance.
-    (_, _), (paper_value, paper_grad) = parity.case_losses(scene, losses.LossConfig(photometric_scales=2), (term,))[term]
+    paper = parity.case_losses(scene, losses.LossConfig(photometric_scales=2), (term,))[term]
+    (_, _), (paper_value, paper_grad) = paper
     assert abs(value - paper_value) > 100 * parity.RELATIVE_TOL * abs(paper_value)
     assert np.abs(grad - paper_grad).max() > 100 * parity.RELATIVE_TOL * np.abs(paper_grad).max()
 
@@ -57,6 +58,7 @@ def test_total_loss_matches_with_every_option_and_for_the_ground_truth_diagnosti
     from jaxdc import losses
     from jaxdc.reference import parity
 
+    assert set(LOSS_OPTION_NAMES) == set(parity.LOSS_OPTIONS)  # the parametrised test above covers each option
     scene = make_scene(2, 2, 24, 32)
     every_option = {}
     for fields, _ in parity.LOSS_OPTIONS.values():
