@@ -237,3 +237,5 @@ python "$here/../synthetic_recipe/summarise.py" .
     --out evals/val144/size144x192
 [ -f evals/reach144/size144x192/reach.json ] || jaxdc reach --checkpoint runs/size144x192 --data val144 --k 8,16 \
     --out evals/reach144/size144x192
+# The shipped model (long3000, trained at 96x128) on val144 as it is: how it fares at a size it was not trained at.
+[ -f evals/val144/shipped/results.json ] || jaxdc eval --data val144 --out evals/val144/shipped
