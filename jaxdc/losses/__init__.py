@@ -25,6 +25,8 @@ best approximate, so it bounds what the network and the training budget can reac
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 
@@ -90,6 +92,13 @@ def photometric_error(rgb: jax.Array, warped: jax.Array, valid: jax.Array,
     return jnp.mean(error, axis=-1, keepdims=True) * config.intensity_scale, valid
 
 
+def _warp_error(rgb_adj_j, rgb, depth, K, pose_j, config: LossConfig) -> tuple[jax.Array, jax.Array]:
+    """`photometric_error` of one adjacent frame rgb_adj_j (N,h,w,3) warped into view i with depth (N,h,w,1),
+    K (N,3,3) and T_ij = pose_j (N,4,4). Returns (error, valid), both (N,h,w,1)."""
+    warped, valid = inverse_warp(rgb_adj_j, depth, K, pose_j)
+    return photometric_error(rgb, warped, valid, config)
+
+
 def _photometric_terms(depth, rgb, rgb_adj, sparse, K, pose, pose_valid, config: LossConfig):
     """Photometric loss (scalar) and the fraction of full-resolution pixels it used (valid pairs only).
 
@@ -116,13 +125,10 @@ def _photometric_terms(depth, rgb, rgb_adj, sparse, K, pose, pose_valid, config:
     term_coverage = jnp.zeros(term_shape, depth.dtype)
     for s in range(levels):
         K_s = scale_intrinsics(K, 0.5 ** s)
-        diffs, valids = [], []
-        for j in range(num_adjacent):
-            warped, valid = inverse_warp(adj_levels[s][:, j], depth_levels[s], K_s, pose[:, j])
-            error, valid = photometric_error(rgb_levels[s], warped, valid, config)
-            diffs.append(error)
-            valids.append(valid * pose_ok[:, j, None, None, None])
-        diff, valid = jnp.stack(diffs, axis=1), jnp.stack(valids, axis=1)  # (N,J,h,w,1)
+        # vmap over the adjacent frames: one warp in the compiled step, not J unrolled copies.
+        diff, valid = jax.vmap(functools.partial(_warp_error, config=config), in_axes=(1, None, None, None, 1),
+                               out_axes=1)(adj_levels[s], rgb_levels[s], depth_levels[s], K_s, pose)  # (N,J,h,w,1)
+        valid = valid * pose_ok[:, :, None, None, None]
         if per_pixel_min:
             # A pixel occluded or out of view in one adjacent frame is usually visible in another: the
             # smallest error over the frames is the one that sees it. where(), not a product: inf never
