@@ -18,14 +18,15 @@
 # shipped model with those weights and with the recipe's; long3000_seed1: long3000 with seed 1; robust01 and
 # photometric10_robust01: a smoothness prior that charges a jump logarithmically;
 # scenes100_long3000_photometric10_smoothness001 and scenes100_long3000_photometric10_robust01: those two losses on
-# 100 scenes, 3000 steps; long3000_photometric10_smoothness001: the first of them on the 25 scenes);
+# 100 scenes, 3000 steps; long3000_photometric10_smoothness001: the first of them on the 25 scenes;
+# scenes100_long6000_photometric10_smoothness001: the first of them at the long6000 schedule);
 # long3000 and its ablations no_3d_perception_long3000 and no_attention_long3000 (3000 steps), also on the test
 # scenes; and `jaxdc reach` of each run on the validation scenes.
 # long3000 is the shipped jaxdc/pretrained/furnished.npz (exported from WORK/runs/long3000 by `jaxdc export`).
 #   bash results/furnished_recipe/run.sh [WORK]     (default WORK = runs/furnished_recipe)
 # Run time on 2 idle cores: about a minute to render (100 scenes: 2.5 min), ~17 min per run (steps6, k16,
 # logit_scale10, mlp32x3: ~30 min; ssim_min, ssim_min_photometric10: ~20 min; the 3000-step runs about an hour,
-# long6000 and scenes100_long6000 two, the prop_only runs ~15 min, the finetune runs ~7 min), a minute per
+# long6000 and scenes100_long6000 two, scenes100_long6000_photometric10_smoothness001 one more after its 3000-step run, the prop_only runs ~15 min, the finetune runs ~7 min), a minute per
 # evaluation, 40 s per reach.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
@@ -205,6 +206,23 @@ variant scenes100_long3000_photometric10_robust01 --set data.root=more --set tra
 # Validation only.
 variant long3000_photometric10_smoothness001 --set train.num_steps=3000 --set train.lr_halving_steps=1875 \
     --set loss.gamma_photometric=1.0 --set loss.gamma_smoothness=0.01
+# The two levers that each moved the recipe on the 100 scenes, together: the 48 % loss at the long6000 schedule
+# (scenes100_long6000 reached RMSE 0.6052, MAE 0.2482 at step 6000; the 48 % loss 0.6205, 0.2517 at step 3000).
+# Continued from scenes100_long3000_photometric10_smoothness001's step-3000 checkpoint: the two schedules are the
+# same up to there (the rate halves every 1875 steps) and the data order does not depend on train.num_steps, so this
+# is the run a fresh 6000-step one would be. Evaluated at steps 4500 and 6000. The same rule (better than long3000 on
+# both RMSE and MAE). Validation only.
+s6=runs/scenes100_long6000_photometric10_smoothness001
+if [ ! -d "$s6/checkpoints/6000" ]; then
+  [ -d "$s6" ] || cp -r runs/scenes100_long3000_photometric10_smoothness001 "$s6"
+  jaxdc train --config synthetic --set data.root=more --set "train.workdir=$s6" --set train.num_steps=6000 \
+      --set train.lr_halving_steps=1875 --set loss.gamma_photometric=1.0 --set loss.gamma_smoothness=0.01 \
+      --set train.checkpoint_every=500 --set train.max_checkpoints=8 --resume --allow-config-change
+fi
+[ -f evals/val/scenes100_long6000_photometric10_smoothness001/results.json ] || jaxdc eval --checkpoint "$s6" \
+    --data val --out evals/val/scenes100_long6000_photometric10_smoothness001
+[ -f evals/val/scenes100_long6000_photometric10_smoothness001_step4500/results.json ] || jaxdc eval \
+    --checkpoint "$s6/checkpoints/4500" --data val --out evals/val/scenes100_long6000_photometric10_smoothness001_step4500
 # Neighbour reach on the validation scenes: the best one step, and T greedy steps, from each run's D0.
 for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perception_seed1 no_3d_perception_seed2 \
     k16 logit_scale10 steps6 no_smoothness gt_ceiling no_d0_loss mlp32x3 long3000 \
@@ -214,7 +232,8 @@ for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perce
     intensity255 ssim_min_photometric10 holdout50 adjacent4 photometric25_smoothness001 \
     photometric10_smoothness001 photometric25_edge_aware10 finetune_photometric25_smoothness001 finetune_recipe \
     long3000_seed1 robust01 photometric10_robust01 scenes100_long3000_photometric10_smoothness001 \
-    scenes100_long3000_photometric10_robust01 long3000_photometric10_smoothness001; do
+    scenes100_long3000_photometric10_robust01 long3000_photometric10_smoothness001 \
+    scenes100_long6000_photometric10_smoothness001; do
   [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 \
       --out "evals/reach/$name"
 done
