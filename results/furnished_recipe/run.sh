@@ -26,8 +26,8 @@
 #   bash results/furnished_recipe/run.sh [WORK]     (default WORK = runs/furnished_recipe)
 # Run time on 2 idle cores: about a minute to render (100 scenes: 2.5 min), ~17 min per run (steps6, k16,
 # logit_scale10, mlp32x3: ~30 min; ssim_min, ssim_min_photometric10: ~20 min; the 3000-step runs about an hour,
-# long6000 and scenes100_long6000 two, scenes100_long6000_photometric10_smoothness001 one more after its 3000-step run, the prop_only runs ~15 min, the finetune runs ~7 min), a minute per
-# evaluation, 40 s per reach.
+# long6000 and scenes100_long6000 two, scenes100_long6000_photometric10_smoothness001 one more after its 3000-step
+# run, the prop_only runs ~15 min, the finetune runs ~7 min), a minute per evaluation, 40 s per reach.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 work="${1:-runs/furnished_recipe}"
