@@ -1,8 +1,8 @@
 """Does the training objective rank the true depth first? Eq. 12 as the synthetic recipe weighs it (and as each of
-VARIANTS does), evaluated on the true depth, on the true depth blurred, and on the shipped model's and linear
-interpolation's depths, on the shipped model's training scenes.
+VARIANTS does), evaluated on the true depth, on the true depth blurred, and on a trained model's and linear
+interpolation's depths, on that model's training scenes.
 
-    python benchmarks/objective_ranking.py [--out results/objective_ranking] [--quick]
+    python benchmarks/objective_ranking.py [--out results/objective_ranking] [--model FILE] [--quick]
 
 Frames as in `photometric_signal.py` (`training_frames`: the furnished training scenes of seed 0 at 96x128, frames
 i - 2 and i + 2, the TRUE relative poses, 500 uniform sparse points of the sensor depth). Each depth map D of frame
@@ -12,7 +12,8 @@ i gets the recipe's loss L(D) = sparse MSE + gamma_1 photometric + gamma_2 smoot
   true        the rendered depth;
   blur s      the true depth under a Gaussian blur of s pixels (BLURS): a depth that is right except that every
               edge is a ramp, the way a network that hedges across an edge predicts it;
-  D0, final   the shipped furnished model's; linear: `jaxdc.eval.baselines.linear_fill` of the sparse points.
+  D0, final   --model's (as in `photometric_signal.py`: by default long3000, the furnished model shipped when this
+              study was made); linear: `jaxdc.eval.baselines.linear_fill` of the sparse points.
 An objective whose minimum is the truth scores every other depth higher: delta = L(D) - L(true) > 0. Where a blurred
 truth scores lower (delta < 0), training that minimises the objective is pulled towards ramps at the edges, whatever
 the network. The report gives, per variant, the mean delta over the frames and the share of frames where the depth

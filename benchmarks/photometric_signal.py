@@ -2,7 +2,7 @@
 for each per-pixel error (the paper's L1; the SSIM mix of `loss.photometric_ssim`) and each reduction over the
 adjacent frames (the paper's mean; the per-pixel minimum of `loss.photometric_reduction`; docs/training.md).
 
-    python benchmarks/photometric_signal.py [--out results/photometric_signal] [--quick]
+    python benchmarks/photometric_signal.py [--out results/photometric_signal] [--model FILE] [--quick]
 
 Scenes: SCENES furnished scenes rendered as `jaxdc synth --style furnished --seed 0` renders the training data
 (`render_sequence(scene_seed(SEED, k), FRAMES, 96, 128, style="furnished")`). For every frame i that has frames
@@ -10,15 +10,16 @@ i - 2 and i + 2 (the synthetic config's adjacent offsets), with the TRUE relativ
 part), the per-pixel error of warp(I_j) against I_i on 0-255 at full resolution (`jaxdc.losses.photometric_error`:
 the L1, and (1 - a) L1 + a (1 - SSIM) / 2 with a = SSIM_WEIGHT) for each depth map of frame i:
   true       the true depth;
-  D0, final  the shipped furnished model's (`jaxdc.pretrained`) initial and final depth from SPARSE_POINTS
-             uniform points of the 16-bit sensor depth (as the dataset's default variant draws them);
+  D0, final  the initial and final depth of --model (default MODEL: long3000, the furnished model shipped when
+             these studies were made, trained on exactly these scenes) from SPARSE_POINTS uniform points of
+             the 16-bit sensor depth (as the dataset's default variant draws them);
   linear     the linear interpolation (`jaxdc.eval.baselines.linear_fill`) of the same points.
 The two frames' errors are reduced per pixel by their mean or their minimum, over the pixels where every warp of
 every depth is valid (for the SSIM error, its whole 3x3 window), and averaged in the edge band
 (`jaxdc.eval.metrics.depth_edge_band`, EdgeBand defaults) and over the rest. The signal of a depth is its error minus
 the true depth's: what the loss would save by moving it to the truth. An error and reduction whose signal is larger
-at the edges tells the network more about where the edges are. The scenes are the shipped model's training scenes:
-what its loss saw.
+at the edges tells the network more about where the edges are. The scenes are long3000's training scenes: what its
+loss saw (the furnished model shipped now trained on other scenes of the same style).
 --quick: one scene at 24x32 (to check that the script runs; its numbers mean nothing).
 
 Writes photometric_signal.json and photometric_signal.md in --out.
@@ -27,6 +28,7 @@ Writes photometric_signal.json and photometric_signal.md in --out.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 import jax
@@ -43,7 +45,7 @@ from jaxdc.eval.evaluate import make_forward
 from jaxdc.eval.metrics import EdgeBand, depth_edge_band
 from jaxdc.geometry.sampling import inverse_warp
 from jaxdc.losses import LossConfig, photometric_error
-from jaxdc.pretrained import load_shipped_model
+from jaxdc.train.model_file import load_model_file
 
 SEED = 0
 SCENES, FRAMES, HEIGHT, WIDTH = 10, 8, 96, 128
@@ -52,6 +54,8 @@ SPARSE_POINTS = 500
 DEPTHS = ("true", "D0", "final", "linear")
 REDUCTIONS = ("mean", "min")
 SSIM_WEIGHT = 0.85
+MODEL = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "results", "furnished_recipe", "models",
+                     "long3000.npz")
 ERRORS = {"L1": LossConfig(intensity_scale=255.0),  # the per-pixel error of each row, on 0-255
           "SSIM": LossConfig(intensity_scale=255.0, photometric_ssim=SSIM_WEIGHT)}
 
@@ -158,14 +162,16 @@ def signal_markdown(result: dict) -> str:
 
 def run_study(argv: list[str] | None, description: str, name: str, statistics, markdown) -> int:
     """The command line this script and its siblings share: `statistics(scenes, height, width, forward)`
-    of the shipped furnished model (a dict), saved with the machine and the model's provenance as NAME.json
-    and `markdown(result)` as NAME.md under --out (default results/NAME); --quick: one scene at 24x32."""
+    of the --model network (a dict), saved with the machine and the model's provenance as NAME.json and
+    `markdown(result)` as NAME.md under --out (default results/NAME); --quick: one scene at 24x32."""
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--out", default=f"results/{name}")
+    parser.add_argument("--model", default=MODEL,
+                        help="a model file (`jaxdc export`); default: long3000, trained on these scenes")
     parser.add_argument("--quick", action="store_true", help="one scene at 24x32")
     args = parser.parse_args(argv)
     scenes, height, width = (1, 24, 32) if args.quick else (SCENES, HEIGHT, WIDTH)
-    model, _, provenance = load_shipped_model("furnished")
+    model, _, provenance = load_model_file(args.model)
     result = statistics(scenes, height, width, make_forward(model))
     result["model"] = provenance
     text = markdown(result)

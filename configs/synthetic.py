@@ -11,9 +11,10 @@ demo's data, 1200 steps gave Ours 0.872x linear RMSE and an MAE below linear's a
 steps 0.937x, 2400 steps no better (0.874x) (results/validation_study/README.md). On the demo's test rooms,
 measured once: Ours RMSE 0.1261 m, 0.821x linear interpolation's, MAE 0.0408 m against linear's 0.0481 and
 the scaffold's 0.0446; propagation 1.7 % better than D0 (results/synthetic_recipe/summary.md). That run is
-the shipped rooms model, jaxdc/pretrained/rooms.npz. On `jaxdc synth --style furnished` scenes the same
-config trained 3000 steps (train.num_steps=3000, train.lr_halving_steps=1875; chosen on validation scenes)
-made the default shipped model, jaxdc/pretrained/furnished.npz (results/furnished_recipe/summary.md).
+the shipped rooms model, jaxdc/pretrained/rooms.npz. On 100 `jaxdc synth --style furnished` scenes the same
+config with loss.gamma_photometric=1.0, loss.gamma_smoothness=0.01, train.num_steps=6000 and
+train.lr_halving_steps=1875 (chosen on validation scenes; 96 min of steps on 2 cores) made the default shipped
+model, jaxdc/pretrained/furnished.npz: test RMSE 0.837x linear interpolation's (results/furnished_recipe/summary.md).
 
 Deviations from the paper's settings (configs/nyu.py), all for a short CPU run, each measured on the
 demo's data (6 scenes x 20 frames at 96x128, 150 steps; docs/evaluation.md, "Results on the synthetic

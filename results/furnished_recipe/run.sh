@@ -22,7 +22,8 @@
 # scenes100_long6000_photometric10_smoothness001: the first of them at the long6000 schedule);
 # long3000 and its ablations no_3d_perception_long3000 and no_attention_long3000 (3000 steps), also on the test
 # scenes; and `jaxdc reach` of each run on the validation scenes.
-# long3000 is the shipped jaxdc/pretrained/furnished.npz (exported from WORK/runs/long3000 by `jaxdc export`).
+# scenes100_long6000_photometric10_smoothness001 is the shipped jaxdc/pretrained/furnished.npz (exported from its run by
+# `jaxdc export`); long3000, shipped before it, is results/furnished_recipe/models/long3000.npz.
 #   bash results/furnished_recipe/run.sh [WORK]     (default WORK = runs/furnished_recipe)
 # Run time on 2 idle cores: about a minute to render (100 scenes: 2.5 min), ~17 min per run (steps6, k16,
 # logit_scale10, mlp32x3: ~30 min; ssim_min, ssim_min_photometric10: ~20 min; the 3000-step runs about an hour,
@@ -170,10 +171,10 @@ variant photometric10_smoothness001 --set loss.gamma_photometric=1.0 --set loss.
 # And gamma_1 = 2.5 with the recipe's gamma_2 kept but relaxed at image edges (loss.smoothness_edge_aware=10; the
 # truth scores below D0 on half the frames), so that textureless surfaces keep the prior. Validation only.
 variant photometric25_edge_aware10 --set loss.gamma_photometric=2.5 --set loss.smoothness_edge_aware=10
-# The same weights from a trained start instead of a random one: 600 steps fine-tuned from the shipped furnished
-# model (long3000) at learning rate 5e-4 (long3000's last), beside the same fine-tune with the recipe's weights as
-# the control for the 600 extra steps. Validation only.
-furnished="$(python -m jaxdc.pretrained furnished)"
+# The same weights from a trained start instead of a random one: 600 steps fine-tuned from long3000 (the shipped
+# furnished model then; its file is models/long3000.npz) at learning rate 5e-4 (long3000's last), beside the same
+# fine-tune with the recipe's weights as the control for the 600 extra steps. Validation only.
+furnished="$here/models/long3000.npz"
 finetune() {  # name, overrides...
   local name=$1; shift
   variant "$name" --init "$furnished" --set train.num_steps=600 --set train.learning_rate=5e-4 \
@@ -223,6 +224,21 @@ fi
     --data val --out evals/val/scenes100_long6000_photometric10_smoothness001
 [ -f evals/val/scenes100_long6000_photometric10_smoothness001_step4500/results.json ] || jaxdc eval \
     --checkpoint "$s6/checkpoints/4500" --data val --out evals/val/scenes100_long6000_photometric10_smoothness001_step4500
+# It passed the rule at step 6000 (RMSE 0.5866, MAE 0.2362 against long3000's 0.6035, 0.2509; step 4500 did not), so
+# it is reported once on the test scenes and is the shipped furnished model (jaxdc/pretrained/furnished.npz, exported
+# from $s6 by `jaxdc export`). Its 3-D ablation trained alike, for the 3-D-perception target (~1.5 h).
+[ -f evals/test/scenes100_long6000_photometric10_smoothness001/results.json ] || jaxdc eval --checkpoint "$s6" \
+    --data data --out evals/test/scenes100_long6000_photometric10_smoothness001
+a6=runs/no_3d_perception_scenes100_long6000_photometric10_smoothness001
+[ -d "$a6/checkpoints/6000" ] || jaxdc train --config synthetic --set data.root=more --set "train.workdir=$a6" \
+    --set model.perception_3d=False --set train.num_steps=6000 --set train.lr_halving_steps=1875 \
+    --set loss.gamma_photometric=1.0 --set loss.gamma_smoothness=0.01 --set train.checkpoint_every=500 \
+    --set train.max_checkpoints=8 $( [ -d "$a6/checkpoints" ] && echo --resume )
+for split in val test; do
+  [ -f "evals/$split/no_3d_perception_scenes100_long6000_photometric10_smoothness001/results.json" ] || jaxdc eval \
+      --checkpoint "$a6" --data "$([ $split = val ] && echo val || echo data)" \
+      --out "evals/$split/no_3d_perception_scenes100_long6000_photometric10_smoothness001"
+done
 # Neighbour reach on the validation scenes: the best one step, and T greedy steps, from each run's D0.
 for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perception_seed1 no_3d_perception_seed2 \
     k16 logit_scale10 steps6 no_smoothness gt_ceiling no_d0_loss mlp32x3 long3000 \
@@ -256,5 +272,8 @@ python "$here/../synthetic_recipe/summarise.py" .
     --out evals/val144/size144x192
 [ -f evals/reach144/size144x192/reach.json ] || jaxdc reach --checkpoint runs/size144x192 --data val144 --k 8,16 \
     --out evals/reach144/size144x192
-# The shipped model (long3000, trained at 96x128) on val144 as it is: how it fares at a size it was not trained at.
+# The shipped model (trained at 96x128) on val144 as it is: how it fares at a size it was not trained at; and long3000,
+# shipped before it, from its committed model file.
 [ -f evals/val144/shipped/results.json ] || jaxdc eval --data val144 --out evals/val144/shipped
+[ -f evals/val144/long3000/results.json ] || jaxdc eval --checkpoint "$here/models/long3000.npz" --data val144 \
+    --out evals/val144/long3000

@@ -9,7 +9,8 @@ set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 work="${1:-runs/pretrained}"
 out="${OUT:-$here}"
-declare -A runs=([rooms]="$here/../synthetic_recipe/runs/full" [furnished]="$here/../furnished_recipe/runs/long3000")
+declare -A runs=([rooms]="$here/../synthetic_recipe/runs/full"
+    [furnished]="$here/../furnished_recipe/runs/scenes100_long6000_photometric10_smoothness001")
 for name in furnished rooms; do
   mkdir -p "$work/$name" "$out/$name"
   [ -d "$work/$name/data" ] || jaxdc synth --style "$name" --out "$work/$name/data" --scenes 30 --frames 8 \

@@ -1,8 +1,8 @@
 """Collects the synthetic recipe's `jaxdc eval` results into summary.md and summary.json (run.sh calls it).
 
 Usage: python summarise.py WORK_DIR   (WORK_DIR/evals/{test,val}/<run>/results.json for every run of run.sh)
-Writes the learning targets read on the test scenes (the full run, and long3000 where it was evaluated there), and
-per split the component table: each run's Ours and D0 rows overall, in the edge band and in the rest, the
+Writes the learning targets read on the test scenes (the full run, and each run of TARGET_RUNS where it was evaluated
+there), and per split the component table: each run's Ours and D0 rows overall, in the edge band and in the rest, the
 propagation's gain over D0, and the attention diagnostics of its first and last step; and, where
 WORK_DIR/evals/cross/<name>/results.json exist (a model on another style's scenes, results/furnished_recipe/run.sh),
 one row per such evaluation against linear interpolation; where WORK_DIR/runs/<run>/metrics.jsonl exist, the means
@@ -22,7 +22,8 @@ from jaxdc.eval.reach import INPUT_LABEL, TRAINED_STEP_LABEL, best_label, greedy
 
 LINEAR, SCAFFOLD = "Linear interpolation", "Scaffold (the network's input interpolation)"
 # run.sh's runs; those after no_3d_perception are furnished-style variants, validation only but for long3000 and
-# its two ablations (no_3d_perception_long3000, no_attention_long3000); long6000_step4500 is long6000's step 4500
+# its two ablations (no_3d_perception_long3000, no_attention_long3000) and the shipped furnished model,
+# scenes100_long6000_photometric10_smoothness001, with its 3-D ablation; NAME_step4500 is run NAME's step 4500
 RUNS = ("full", "no_attention", "no_3d_perception", "full_seed1", "no_3d_perception_seed1", "full_seed2",
         "no_3d_perception_seed2", "steps6", "k16", "logit_scale10", "no_smoothness",
         "gt_ceiling", "no_d0_loss", "mlp32x3", "long3000", "no_3d_perception_long3000", "no_attention_long3000",
@@ -34,10 +35,15 @@ RUNS = ("full", "no_attention", "no_3d_perception", "full_seed1", "no_3d_percept
         "photometric25_edge_aware10", "finetune_photometric25_smoothness001", "finetune_recipe",
         "long3000_seed1", "robust01", "photometric10_robust01",
         "scenes100_long3000_photometric10_smoothness001", "scenes100_long3000_photometric10_robust01",
-        "long3000_photometric10_smoothness001")
+        "long3000_photometric10_smoothness001", "scenes100_long6000_photometric10_smoothness001_step4500",
+        "scenes100_long6000_photometric10_smoothness001",
+        "no_3d_perception_scenes100_long6000_photometric10_smoothness001")
 # The runs whose test evaluation is read against the learning targets, each with its 3-D ablation: the recipe,
-# and the one change of it chosen on the validation scenes (training length, furnished style).
-TARGET_RUNS = {"full": "no_3d_perception", "long3000": "no_3d_perception_long3000"}
+# and the changes of it chosen on the validation scenes (furnished style: training length, then 100 scenes, 6000 steps
+# and the photometric and smoothness weights; the second is the shipped furnished model).
+TARGET_RUNS = {"full": "no_3d_perception", "long3000": "no_3d_perception_long3000",
+               "scenes100_long6000_photometric10_smoothness001":
+                   "no_3d_perception_scenes100_long6000_photometric10_smoothness001"}
 
 
 def run_summary(record: dict) -> dict:
@@ -238,6 +244,9 @@ def main(work: str) -> None:
     for name, ablation in TARGET_RUNS.items():
         if name in test:
             lines += [f"## Targets ({name} run, test scenes)", ""] + targets_table(test[name], test.get(ablation)) + [""]
+            if ablation not in test:
+                lines += [f"Its 3-D ablation (`{ablation}`) has no test evaluation yet: the 3-D-perception target is "
+                          "not measured for this run.", ""]
     for split, title in (("test", "test scenes (reported)"), ("val", "validation scenes (where choices are made)")):
         if split in summary:
             images = next(iter(summary[split].values()))["num_images"]
