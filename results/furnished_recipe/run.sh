@@ -42,6 +42,7 @@ cross() {  # name, checkpoint, data
 cross rooms_model_on_furnished_val "$rooms" val
 cross rooms_model_on_furnished_test "$rooms" data
 cross furnished_model_on_rooms_test runs/full rooms
+cross shipped_furnished_model_on_rooms_test "$(python -m jaxdc.pretrained furnished)" rooms
 # Variants measured on the validation scenes only (choices, so never on the test scenes): T = 6 propagation steps
 # instead of 3, as in the nyu config, for twice the propagation's reach; and, after `jaxdc reach` (below) showed
 # that the trained attention makes ~6 % of the repair its neighbours allow in one step, twice the neighbours
