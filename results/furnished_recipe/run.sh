@@ -240,6 +240,13 @@ for split in val test; do
       --checkpoint "$a6" --data "$([ $split = val ] && echo val || echo data)" \
       --out "evals/$split/no_3d_perception_scenes100_long6000_photometric10_smoothness001"
 done
+# And its step 3000 on the validation scenes, against the shipped run's step 3000
+# (scenes100_long3000_photometric10_smoothness001: the same schedule to there): a 3000-step pair of the 3-D ablation.
+# Validation only.
+a3=no_3d_perception_scenes100_long6000_photometric10_smoothness001_step3000
+[ -f "evals/val/$a3/results.json" ] || jaxdc eval --checkpoint "$a6/checkpoints/3000" --data val --out "evals/val/$a3"
+[ -f "evals/reach/$a3/reach.json" ] || jaxdc reach --checkpoint "$a6/checkpoints/3000" --data val --k 8,16 \
+    --out "evals/reach/$a3"
 # Neighbour reach on the validation scenes: the best one step, and T greedy steps, from each run's D0.
 for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perception_seed1 no_3d_perception_seed2 \
     k16 logit_scale10 steps6 no_smoothness gt_ceiling no_d0_loss mlp32x3 long3000 \
@@ -250,7 +257,7 @@ for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perce
     photometric10_smoothness001 photometric25_edge_aware10 finetune_photometric25_smoothness001 finetune_recipe \
     long3000_seed1 robust01 photometric10_robust01 scenes100_long3000_photometric10_smoothness001 \
     scenes100_long3000_photometric10_robust01 long3000_photometric10_smoothness001 \
-    scenes100_long6000_photometric10_smoothness001; do
+    scenes100_long6000_photometric10_smoothness001 no_3d_perception_scenes100_long6000_photometric10_smoothness001; do
   [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 \
       --out "evals/reach/$name"
 done

@@ -23,7 +23,7 @@ from jaxdc.eval.reach import INPUT_LABEL, TRAINED_STEP_LABEL, best_label, greedy
 LINEAR, SCAFFOLD = "Linear interpolation", "Scaffold (the network's input interpolation)"
 # run.sh's runs; those after no_3d_perception are furnished-style variants, validation only but for long3000 and
 # its two ablations (no_3d_perception_long3000, no_attention_long3000) and the shipped furnished model,
-# scenes100_long6000_photometric10_smoothness001, with its 3-D ablation; NAME_step4500 is run NAME's step 4500
+# scenes100_long6000_photometric10_smoothness001, with its 3-D ablation; NAME_stepN is run NAME's step N
 RUNS = ("full", "no_attention", "no_3d_perception", "full_seed1", "no_3d_perception_seed1", "full_seed2",
         "no_3d_perception_seed2", "steps6", "k16", "logit_scale10", "no_smoothness",
         "gt_ceiling", "no_d0_loss", "mlp32x3", "long3000", "no_3d_perception_long3000", "no_attention_long3000",
@@ -37,6 +37,7 @@ RUNS = ("full", "no_attention", "no_3d_perception", "full_seed1", "no_3d_percept
         "scenes100_long3000_photometric10_smoothness001", "scenes100_long3000_photometric10_robust01",
         "long3000_photometric10_smoothness001", "scenes100_long6000_photometric10_smoothness001_step4500",
         "scenes100_long6000_photometric10_smoothness001",
+        "no_3d_perception_scenes100_long6000_photometric10_smoothness001_step3000",
         "no_3d_perception_scenes100_long6000_photometric10_smoothness001")
 # The runs whose test evaluation is read against the learning targets, each with its 3-D ablation: the recipe,
 # and the changes of it chosen on the validation scenes (furnished style: training length, then 100 scenes, 6000 steps
