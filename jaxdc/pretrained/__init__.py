@@ -8,9 +8,9 @@ and starts for `jaxdc train --init`.
 Both are `configs/synthetic.py`'s network, seed 0, trained at 96x128 on scenes of 8 frames of their style: rooms
 on 25 scenes, as written (1200 steps, results/synthetic_recipe); furnished on 100 scenes for 6000 steps with the
 photometric weight 1 and the smoothness weight 0.01 (results/furnished_recipe, its run
-scenes100_long6000_photometric10_smoothness001). Each is a model file (`jaxdc.train.model_file`: the variables, the Config, a checksum and the
-provenance: the commands that trained and exported it). What they saw, how accurate they are and their limits:
-docs/pretrained.md.
+scenes100_long6000_photometric10_smoothness001). Each is a model file (`jaxdc.train.model_file`: the variables, the
+Config, a checksum and the provenance: the commands that trained and exported it). What they saw, how accurate they
+are and their limits: docs/pretrained.md.
 """
 
 from __future__ import annotations
