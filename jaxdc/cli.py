@@ -161,8 +161,9 @@ def _train_parser(sub) -> None:
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in the workdir")
     p.add_argument("--init", metavar="CHECKPOINT", default=None,
                    help="fine-tune: start from this checkpoint's or .npz model file's network (fresh optimiser, "
-                        "step 0; e.g. the shipped model, `python -m jaxdc.pretrained`); the same as "
-                        "--set train.init_checkpoint=CHECKPOINT")
+                        "step 0), or from a shipped model by name (furnished, rooms); recorded as "
+                        "train.init_checkpoint (a shipped model as jaxdc/pretrained/<name>.npz, any other "
+                        "path made absolute)")
     _add_allow_config_change(p)
     p.set_defaults(run=_run_train)
 
@@ -177,7 +178,8 @@ def _run_train(args) -> int:
     config = _load_config(args)
     if args.init is not None:
         from jaxdc.config import apply_overrides
-        config = apply_overrides(config, [f"train.init_checkpoint={os.path.abspath(args.init)!r}"])
+        from jaxdc.pretrained import init_path
+        config = apply_overrides(config, [f"train.init_checkpoint={init_path(args.init)!r}"])
     from jaxdc.train.loop import train
     train(config, resume=args.resume, allow_config_change=args.allow_config_change)
     return 0

@@ -5,13 +5,16 @@ read from the files."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
 import sys
 
+import jax
 import numpy as np
 import pytest
+from flax import nnx
 
 from jaxdc.cli import main
 from jaxdc.config import load_config
@@ -19,8 +22,8 @@ from jaxdc.data.sparse import sample_uniform
 from jaxdc.data.synth import render_dataset, render_sequence, scene_seed
 from jaxdc.eval.baselines import linear_fill
 from jaxdc.eval.evaluate import make_forward
-from jaxdc.pretrained import DEFAULT_SHIPPED, SHIPPED_MODEL, SHIPPED_MODELS, load_shipped_model, recorded_path, \
-    shipped_label
+from jaxdc.pretrained import DEFAULT_SHIPPED, SHIPPED_MODEL, SHIPPED_MODELS, init_path, load_shipped_model, \
+    recorded_path, shipped_label
 from jaxdc.train.model_file import save_model_file
 from jaxdc.train.state import build_model
 
@@ -146,3 +149,34 @@ def test_results_record_a_shipped_model_by_its_place_in_the_package_and_other_pa
     copy = tmp_path / "rooms.npz"
     copy.write_bytes(open(SHIPPED_MODELS["rooms"], "rb").read())
     assert recorded_path(copy) == str(copy) and recorded_path("runs/mine") == "runs/mine"
+
+
+def test_init_records_a_shipped_model_by_its_place_in_the_package_and_starts_from_it_in_any_directory(
+        tmp_path, monkeypatch):
+    from jaxdc.train.checkpoint import initial_model
+
+    recorded = {name: init_path(name) for name in SHIPPED_MODELS}
+    assert recorded == {name: f"jaxdc/pretrained/{name}.npz" for name in SHIPPED_MODELS}
+    assert init_path(SHIPPED_MODELS["rooms"]) == recorded["rooms"]
+    monkeypatch.chdir(tmp_path)  # where no jaxdc/pretrained/ exists: the record still means the package's file
+    config = load_config("synthetic")
+    shipped_rooms = load_shipped_model("rooms")[0]
+    for name in SHIPPED_MODELS:
+        started = initial_model(dataclasses.replace(config, train=dataclasses.replace(
+            config.train, init_checkpoint=recorded[name])))
+        same = [np.array_equal(a, b) for a, b in zip(jax.tree.leaves(nnx.state(started, nnx.Param)),
+                                                     jax.tree.leaves(nnx.state(shipped_rooms, nnx.Param)))]
+        assert all(same) == (name == "rooms")  # control: the furnished start differs from the rooms model
+    # Any other path is made absolute (found again by --resume from elsewhere), and an existing folder named like a
+    # shipped model is the user's, not the shipped one.
+    (tmp_path / "furnished").mkdir()
+    assert init_path("furnished") == str(tmp_path / "furnished") and init_path("runs/a") == str(tmp_path / "runs/a")
+
+
+def test_train_init_by_name_sets_the_recorded_shipped_path(monkeypatch):
+    import jaxdc.train.loop as loop
+
+    seen = []
+    monkeypatch.setattr(loop, "train", lambda config, **_: seen.append(config.train.init_checkpoint))
+    assert main(["train", "--config", "synthetic", "--init", "furnished"]) == 0
+    assert seen == ["jaxdc/pretrained/furnished.npz"]

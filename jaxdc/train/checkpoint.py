@@ -41,6 +41,7 @@ from flax import nnx
 
 from jaxdc.config import Config, config_from_dict, config_to_dict
 from jaxdc.errors import ConfigError, InputDataError, TrainingDiverged
+from jaxdc.pretrained import resolve_recorded
 from jaxdc.train.state import TrainState, build_model
 
 CHECKPOINTS = "checkpoints"  # subfolder of the workdir
@@ -317,7 +318,7 @@ def initial_model(config: Config) -> nnx.Module:
     path = config.train.init_checkpoint
     if not path:
         return model
-    loaded, stored = load_model(path)
+    loaded, stored = load_model(resolve_recorded(path))
     differing = {f.name: (getattr(stored.model, f.name), getattr(config.model, f.name))
                  for f in dataclasses.fields(config.model)
                  if getattr(stored.model, f.name) != getattr(config.model, f.name)}
