@@ -237,6 +237,11 @@ a6=runs/no_3d_perception_scenes100_long6000_photometric10_smoothness001
     --set model.perception_3d=False --set train.num_steps=6000 --set train.lr_halving_steps=1875 \
     --set loss.gamma_photometric=1.0 --set loss.gamma_smoothness=0.01 --set train.checkpoint_every=500 \
     --set train.max_checkpoints=8 $( [ -d "$a6/checkpoints" ] && echo --resume )
+# Read by rules fixed before its step-6000 result (2026-12-22): the 3-D-perception target is met on the test
+# scenes if the shipped model's edge-band RMSE is below this ablation's by more than the 1200-step full runs' seed
+# spread on validation (0.9353-0.9740: 4 %); a smaller gap is "not measurable". If the ablation beats the shipped
+# run on both validation RMSE and MAE, it is exported to models/no_3d_perception_long6000.npz and the model card
+# names it as the better network on this data; the package keeps shipping the method (3-D neighbours).
 for split in val test; do
   [ -f "evals/$split/no_3d_perception_scenes100_long6000_photometric10_smoothness001/results.json" ] || jaxdc eval \
       --checkpoint "$a6" --data "$([ $split = val ] && echo val || echo data)" \
