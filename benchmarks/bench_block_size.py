@@ -1,7 +1,7 @@
 """The JAX propagation's row-block size (`ModelConfig.propagation_block_pixels`) at the shipped configs.
 
     python benchmarks/bench_block_size.py [--out benchmarks/results] [--configs nyu,synthetic] [--size 228x304]
-        [--blocks 1024,2048,4096,8192,0] [--rounds 3] [--quick]
+        [--blocks 1024,2048,4096,8192,0] [--rounds 3] [--name block_size] [--quick]
 
 The factored form (the model's), batch 1, forward and forward+backward, with the per-edge work in row blocks of
 at most N pixels (0: one block, the whole image). Each config's block sizes are measured in alternated rounds
@@ -9,7 +9,7 @@ at most N pixels (0: one block, the whole image). Each config's block sizes are 
 load falls on all of them alike; each row pools its rounds' timed calls (median). Every block size computes the
 same values with the same FLOPs; only the memory traffic and the temporaries differ (XLA temp MB column).
 --quick: 48x64, one round, two block sizes (a smoke run; its times say nothing).
-Writes block_size.{json,md} to --out.
+Writes NAME.{json,md} (--name, default block_size) to --out.
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--size", default="228x304", help="HxW")
     parser.add_argument("--blocks", default="1024,2048,4096,8192,0", help="pixels per block; 0 = one block")
     parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--name", default="block_size", help="results file name (without extension)")
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args(argv)
     try:
@@ -98,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
                                                  repeats=2 if args.quick else 3)
     data.update(wall_s=time.time() - started, load_average_at_end=os.getloadavg())
     markdown = render(data)
-    paths = save_results(data, markdown, args.out, "block_size")
+    paths = save_results(data, markdown, args.out, args.name)
     print(markdown)
     print("written:", *paths, file=sys.stderr)
     return 0

@@ -25,6 +25,11 @@ def test_quick_run_writes_one_row_per_block_size_with_both_modes(script, tmp_pat
     assert "| 512 | 6 |" in text and "| one block | 1 |" in text
 
 
+def test_name_sets_the_results_files_name(script):
+    assert script.parse(["--name", "block_size_nyu"]).name == "block_size_nyu"
+    assert script.parse([]).name == "block_size"
+
+
 def test_bad_arguments_exit_2(script, capsys):
     with pytest.raises(SystemExit) as exit_info:
         script.parse(["--blocks", "a,b"])
