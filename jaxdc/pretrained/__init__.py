@@ -48,13 +48,6 @@ def recorded_path(path: str | os.PathLike) -> str:
     return os.fspath(path) if name is None else f"jaxdc/pretrained/{name}.npz"
 
 
-def resolve_recorded(path: str) -> str:
-    """The file a recorded checkpoint path means: `jaxdc/pretrained/<name>.npz` (see `recorded_path`) is the
-    installed package's shipped model `name`, whatever the working directory; any other path as given."""
-    name = next((name for name in SHIPPED_MODELS if os.fspath(path) == f"jaxdc/pretrained/{name}.npz"), None)
-    return os.fspath(path) if name is None else SHIPPED_MODELS[name]
-
-
 def init_path(given: str) -> str:
     """What `jaxdc train --init GIVEN` records as train.init_checkpoint: a shipped model (its name, e.g.
     `furnished`, where no file or folder of that name exists, or its file) as `jaxdc/pretrained/<name>.npz`,

@@ -41,7 +41,6 @@ from flax import nnx
 
 from jaxdc.config import Config, config_from_dict, config_to_dict
 from jaxdc.errors import ConfigError, InputDataError, TrainingDiverged
-from jaxdc.pretrained import resolve_recorded
 from jaxdc.train.state import TrainState, build_model
 
 CHECKPOINTS = "checkpoints"  # subfolder of the workdir
@@ -306,6 +305,15 @@ def _parameter_shapes(model: nnx.Module) -> list[tuple[str, tuple[int, ...], str
     return [(jax.tree_util.keystr(path), tuple(leaf.shape), str(leaf.dtype)) for path, leaf in flat]
 
 
+def _installed_file(path: str) -> str:
+    """`jaxdc/pretrained/<file>`, how a run records a shipped model (`jaxdc.pretrained.init_path`), is that file
+    of the installed package, from any working directory; any other path as given."""
+    prefix = "jaxdc/pretrained/"
+    if not path.startswith(prefix):
+        return path
+    return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "pretrained", path[len(prefix):])
+
+
 def initial_model(config: Config) -> nnx.Module:
     """The network a fresh run of `config` starts from: `build_model(config)`, or, with
     config.train.init_checkpoint, that checkpoint's or model file's network (fine-tuning).
@@ -318,7 +326,7 @@ def initial_model(config: Config) -> nnx.Module:
     path = config.train.init_checkpoint
     if not path:
         return model
-    loaded, stored = load_model(resolve_recorded(path))
+    loaded, stored = load_model(_installed_file(path))
     differing = {f.name: (getattr(stored.model, f.name), getattr(config.model, f.name))
                  for f in dataclasses.fields(config.model)
                  if getattr(stored.model, f.name) != getattr(config.model, f.name)}
