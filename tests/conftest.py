@@ -1,10 +1,24 @@
-"""Shared test fixtures."""
+"""Shared test fixtures, and one XLA compilation cache per test process."""
 
+import atexit
 import os
+import shutil
+import tempfile
 
 import cv2
 import numpy as np
 import pytest
+
+# A persistent compilation cache, fresh for every test process (each xdist worker has its own, so no two
+# processes write one) and inherited by the subprocesses it starts: tests that build a program already built
+# in this run (the ablation's variants that differ only in their data, the demo's and the benchmarks'
+# subprocesses) load it instead of compiling it again. Keyed by the program itself, so it cannot change a result.
+_XLA_CACHE = tempfile.mkdtemp(prefix=f"jaxdc-tests-xla-cache-{os.environ.get('PYTEST_XDIST_WORKER', 'main')}-")
+atexit.register(shutil.rmtree, _XLA_CACHE, ignore_errors=True)
+os.environ["JAX_COMPILATION_CACHE_DIR"] = _XLA_CACHE
+import jax  # noqa: E402  (after the environment, which subprocesses inherit; jax reads it at import)
+
+jax.config.update("jax_compilation_cache_dir", _XLA_CACHE)  # in case a plugin imported jax before this file
 
 
 @pytest.fixture

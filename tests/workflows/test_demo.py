@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from jaxdc.cli import main
+from jaxdc.config import apply_overrides
 from jaxdc.data.io import read_depth, read_intrinsics, read_rgb
 from jaxdc.errors import InputDataError
 from jaxdc.eval.evaluate import make_forward
@@ -201,16 +202,17 @@ def test_ablate_trains_every_variant_and_writes_tables_3_to_6(demo, tmp_path):
     from jaxdc.workflows.demo import SMOKE, demo_config
 
     out, _ = demo
-    config = demo_config(str(out), SMOKE)
+    # Two of the default three sparsities: one that the full run covers (500, the data's default) and one that
+    # trains its own variant; a third would train one more network the same way.
+    config = apply_overrides(demo_config(str(out), SMOKE), ["eval.ablation_sparsity=(200,500)"])
     result = run_ablation(config, str(tmp_path))
     assert sorted(result["variants"]) == ["full", "no_3d_perception", "no_attention", "no_geometry_consistency",
-                                          "sparse_200", "sparse_800"]
-    # Each sparsity variant trained with its own pose table (the pose stage reads that variant's points).
-    for points in (200, 800):
-        assert (out / "synthetic" / f"poses_train_uniform_{points}.npz").is_file()
+                                          "sparse_200"]
+    # The sparsity variant trained with its own pose table (the pose stage reads that variant's points).
+    assert (out / "synthetic" / "poses_train_uniform_200.npz").is_file()
     networks = [e for e in result["ablation"]["results"] if e["kind"] == "network"]
     assert len(networks) == 4 and all(e["num_images"] == 6 for e in networks)
     rows = [str(row) for row in result["sparsity_table"]["rows"]]
-    assert all(any(f"Ours (trained on {points})" in row for row in rows) for points in (200, 500, 800)), rows
+    assert all(any(f"Ours (trained on {points})" in row for row in rows) for points in (200, 500)), rows
     text = (tmp_path / "tables.md").read_text()
-    assert text.count("| full |") == 1 and "Ours (trained on 200)" in text and "Ours (trained on 800)" in text
+    assert text.count("| full |") == 1 and "Ours (trained on 200)" in text and "Ours (trained on 500)" in text
