@@ -10,15 +10,18 @@ import numpy as np
 import pytest
 
 # A persistent compilation cache, fresh for every test process (each xdist worker has its own, so no two
-# processes write one) and inherited by the subprocesses it starts: tests that build a program already built
-# in this run (the ablation's variants that differ only in their data, the demo's and the benchmarks'
-# subprocesses) load it instead of compiling it again. Keyed by the program itself, so it cannot change a result.
+# processes write one) and inherited by the subprocesses it starts, which run while their test waits: a program
+# already built in this run (a network's initialisers, one small program per weight shape, that each new process
+# would otherwise compile again; the ablation's variants that differ only in their data) is loaded instead of
+# compiled. Every program is kept, however fast it compiled. Keyed by the program itself: it cannot change a result.
 _XLA_CACHE = tempfile.mkdtemp(prefix=f"jaxdc-tests-xla-cache-{os.environ.get('PYTEST_XDIST_WORKER', 'main')}-")
 atexit.register(shutil.rmtree, _XLA_CACHE, ignore_errors=True)
-os.environ["JAX_COMPILATION_CACHE_DIR"] = _XLA_CACHE
+_CACHE_SETTINGS = {"jax_compilation_cache_dir": _XLA_CACHE, "jax_persistent_cache_min_compile_time_secs": 0}
+os.environ.update({name.upper(): str(value) for name, value in _CACHE_SETTINGS.items()})
 import jax  # noqa: E402  (after the environment, which subprocesses inherit; jax reads it at import)
 
-jax.config.update("jax_compilation_cache_dir", _XLA_CACHE)  # in case a plugin imported jax before this file
+for _name, _value in _CACHE_SETTINGS.items():  # in case a plugin imported jax before this file
+    jax.config.update(_name, _value)
 
 
 @pytest.fixture
