@@ -247,6 +247,11 @@ for split in val test; do
       --checkpoint "$a6" --data "$([ $split = val ] && echo val || echo data)" \
       --out "evals/$split/no_3d_perception_scenes100_long6000_photometric10_smoothness001"
 done
+# Result: on validation it beats the shipped run on RMSE and MAE (0.5608, 0.2194 against 0.5866, 0.2362), so it is
+# exported as the rule says (the committed file was; this writes it into WORK/models, never over the committed one).
+# On test its edge RMSE is the lower one (0.7439 against the shipped model's 0.7727): the 3-D target is not met.
+mkdir -p models
+[ -f models/no_3d_perception_long6000.npz ] || jaxdc export --checkpoint "$a6" --out models/no_3d_perception_long6000.npz
 # And its step 3000 on the validation scenes, against the shipped run's step 3000
 # (scenes100_long3000_photometric10_smoothness001: the same schedule to there): a 3000-step pair of the 3-D ablation.
 # Validation only.
