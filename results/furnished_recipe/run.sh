@@ -20,8 +20,8 @@
 # scenes100_long3000_photometric10_smoothness001 and scenes100_long3000_photometric10_robust01: those two losses on
 # 100 scenes, 3000 steps; long3000_photometric10_smoothness001: the first of them on the 25 scenes;
 # scenes100_long6000_photometric10_smoothness001: the first of them at the long6000 schedule, with its 3-D ablation
-# no_3d_perception_scenes100_long6000_photometric10_smoothness001, also on the test scenes, and that ablation's step
-# 3000 on the validation scenes);
+# no_3d_perception_scenes100_long6000_photometric10_smoothness001, also on the test scenes and exported to
+# models/no_3d_perception_long6000.npz, and that ablation's step 3000 on the validation scenes);
 # long3000 and its ablations no_3d_perception_long3000 and no_attention_long3000 (3000 steps), also on the test
 # scenes; and `jaxdc reach` of each run on the validation scenes.
 # scenes100_long6000_photometric10_smoothness001 is the shipped jaxdc/pretrained/furnished.npz (exported from its run by
