@@ -1,6 +1,7 @@
 """What page faults cost the CPU programs, and the glibc setting that removes most of them.
 
-    python benchmarks/bench_hugepages.py [--out benchmarks/results] [--graphcspn PATH] [--rounds 2] [--quick]
+    python benchmarks/bench_hugepages.py [--out benchmarks/results] [--graphcspn PATH] [--rounds 2]
+        [--name hugepages] [--quick]
 
 Each call of a compiled XLA:CPU program allocates its temporaries afresh (475 MB for the nyu propagation's
 forward+backward at 228x304). Blocks that large are mapped from the kernel, and each 4 KiB page takes a page
@@ -8,12 +9,12 @@ fault when it is first touched: the kernel zeroes it and maps it, which costs mo
 `GLIBC_TUNABLES=glibc.malloc.hugetlb=1` (glibc >= 2.35) makes malloc ask for transparent huge pages on such
 mappings (the kernel's mode "madvise" or "always"), 2 MiB per fault. The values computed are the same.
 Measured with and without the setting, each program in its own process, the settings alternated per round:
-  - JAX factored propagation at the nyu config, 228x304, forward and forward+backward;
+  - JAX factored propagation at the nyu config (its row blocks), 228x304, forward and forward+backward;
   - GraphCSPN's Graph_Prop (--graphcspn PATH, as in bench_propagation.py), same modes; torch allocates through
     malloc too, so it runs under the same setting as ours in each comparison;
   - the train step of the synthetic config (batch 4, 96x128), what `jaxdc train` runs on CPU.
 --quick: 48x64 propagation and train step, one round, no GraphCSPN (a smoke run; its times say nothing).
-Writes hugepages.{json,md} to --out.
+Writes NAME.{json,md} (--name, default hugepages) to --out.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--graphcspn", metavar="PATH", default=None,
                         help="a checkout of GraphCSPN's code: its Graph_Prop under both settings too")
     parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--name", default="hugepages", help="results file name (without extension)")
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args(argv)
     graphcspn.check_argument(parser, args.graphcspn)
@@ -140,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     data["results"] = measure_all(programs_measured(args), args.rounds)
     data.update(wall_s=time.time() - started, load_average_at_end=os.getloadavg())
     markdown = render(data)
-    paths = save_results(data, markdown, args.out, "hugepages")
+    paths = save_results(data, markdown, args.out, args.name)
     print(markdown)
     print("written:", *paths, file=sys.stderr)
     return 0

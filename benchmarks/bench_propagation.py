@@ -107,9 +107,10 @@ def plan(args: argparse.Namespace) -> list[dict]:
         for size in sizes:
             common = dict(height=size[0], width=size[1], repeats=2 if args.quick else REPEATS.get(size, 3),
                           warmup=WARMUP.get(size, 1), modes=list(programs.MODES))
-            cases = [dict(shape, **common, impl=impl, form=form, torch_device=args.torch_device) for impl, form in rows]
-            if args.block_pixels:
-                cases = [dict(c, block_pixels=args.block_pixels) if c["impl"] == "jax" else c for c in cases]
+            jax_shape = dict(shape, **({"block_pixels": args.block_pixels} if args.block_pixels else {}))
+            torch_shape = {key: value for key, value in shape.items() if key != "block_pixels"}
+            cases = [dict(jax_shape if impl == "jax" else torch_shape, **common, impl=impl, form=form,
+                          torch_device=args.torch_device) for impl, form in rows]
             if args.graphcspn and index == 0 and size == graphcspn.SIZE:  # beside the first config, in its rounds
                 cases.append(dict(common, impl="graphcspn", path=os.path.abspath(args.graphcspn), steps=1,
                                   config="graphcspn"))
@@ -250,7 +251,7 @@ def counts_only(args: argparse.Namespace) -> int:
              "FLOPs: XLA's cost analysis of the JAX program of each form, extrapolated over the T steps "
              "(`jaxdc.bench.programs.program_flops`); both implementations of a form run the same maths. Bytes: "
              "the model of `jaxdc.bench.roofline`. XLA temp: the temporary buffers of the compiled JAX program "
-             "(default row blocks, no remat; CPU). Nothing here is timed, so the machine's load does not enter. "
+             "(the config's row blocks, `model.propagation_block_pixels`; no remat; CPU). Nothing here is timed, so the machine's load does not enter. "
              "Regenerate: `python benchmarks/bench_propagation.py --counts-only`.", "",
              "| config | H x W | form | GFLOP forward | GFLOP fwd+bwd | GB moved forward | GB moved fwd+bwd "
              "| XLA temp MB forward | XLA temp MB fwd+bwd |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]

@@ -10,8 +10,8 @@
 #                       JAX factored, torch factored (same algorithm), torch per-edge, JAX per-edge, fwd and
 #                       fwd+bwd (no sweeps, no breakdown: run bench_propagation.py for those);
 #   stage 2 (<= 40 s):  the synthetic config's propagation at 96x128 and 228x304, the same rows;
-#   stage 3 (<= 30 s):  JAX factored at the nyu config again with the whole image as one block (the default
-#                       blocks of <= 4096 pixels were chosen on CPU caches; a GPU may want fewer, larger ones);
+#   stage 3 (<= 30 s):  JAX factored at the nyu config again with the whole image as one block (the config's
+#                       blocks of <= 1024 pixels were chosen on CPU caches; a GPU may want fewer, larger ones);
 #   stage 4 (<= 90 s):  train step, the synthetic config and the nyu config at the paper's batch 12.
 # Not yet run on a GPU: no device has been available; its stages were run on CPU at small sizes.
 set -uo pipefail

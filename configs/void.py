@@ -26,7 +26,11 @@ def get_config() -> Config:
         data=DataConfig(dataset="void", root="data/void_release/void_500", height=480, width=640,
                         num_sparse=500, adjacent_offsets=(-10, 10)),
         model=ModelConfig(encoder_depth=34, base_width=64, guidance_channels=32, propagation_steps=6,
-                          num_neighbours=8, window_radius=4, mlp_hidden=64, remat=True),
+                          num_neighbours=8, window_radius=4, mlp_hidden=64,
+                          # Blocks of <= 1024 px, not the default 4096: faster at hidden 64 on CPU, batch 1
+                          # (benchmarks/README.md). A block is at least one row of every image, so from
+                          # batch 7 (this config's 12 included) both give the same one-row blocks.
+                          propagation_block_pixels=1024, remat=True),
         loss=LossConfig(gamma_photometric=0.1, gamma_smoothness=0.1),
         train=TrainConfig(batch_size=12, learning_rate=1e-4, lr_halving_epochs=15, epochs=60,
                           checkpoint_every=2000, workdir="runs/void"),

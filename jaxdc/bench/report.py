@@ -25,11 +25,14 @@ def row_name(result: dict) -> str:
 
 
 def shape_text(result: dict) -> str:
-    """The case's config and propagation shape, e.g. "nyu (k=8 C=32 h=64 L=3 r=4 T=6)"."""
+    """The case's config and propagation shape, e.g. "nyu (k=8 C=32 h=64 L=3 r=4 T=6)", and a JAX row's block size
+    when the case names one (the per-edge form has no blocks), e.g. "nyu (k=8 C=32 h=64 L=3 r=4 T=6, blocks <= 1024 px)"."""
     if result["impl"] == "graphcspn":
         return "GraphCSPN (its own: 81-channel guidance, 3x3-pixel nodes, k=16, 3 layers)"
     names = {"k": "k", "channels": "C", "hidden": "h", "layers": "L", "radius": "r", "steps": "T"}
     shape = " ".join(f"{names[key]}={result[key]}" for key in SHAPE_KEYS)
+    if (result["impl"], result.get("form")) == BASE and result.get("block_pixels"):
+        shape += f", blocks <= {result['block_pixels']} px"
     return f"{result.get('config', '-')} ({shape})"
 
 

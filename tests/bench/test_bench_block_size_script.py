@@ -34,3 +34,43 @@ def test_bad_arguments_exit_2(script, capsys):
     with pytest.raises(SystemExit) as exit_info:
         script.parse(["--blocks", "a,b"])
     assert exit_info.value.code == 2 and "--blocks integers" in capsys.readouterr().err
+
+
+def _canned(case):
+    """A result whose times depend on the program: GraphCSPN 3 s per mode, block b: b / 1024 s."""
+    seconds = 3.0 if case["impl"] == "graphcspn" else case["block_pixels"] / 1024
+    modes = {mode: {"times_s": [seconds], "median_s": seconds, "compile_s": 1.0, "xla_temp_mb": 10.0, "gflop": 1.0,
+                    "peak_rss_increase_mb": 1.0, "torch_cuda_peak_increase_mb": None} for mode in case["modes"]}
+    extra = {} if case["impl"] == "graphcspn" else {"k": 8, "channels": 32, "hidden": 64, "layers": 3, "radius": 4}
+    return dict(case, **extra, modes=modes)
+
+
+def test_graphcspn_runs_last_in_every_round_and_is_compared_with_every_block_size(script, tmp_path, monkeypatch):
+    checkout = tmp_path / "checkout"
+    (checkout / "model").mkdir(parents=True)
+    (checkout / "model" / "graphcspn.py").write_text("")
+    calls = []
+    monkeypatch.setattr(script, "run_case_subprocess",
+                        lambda case: calls.append(case.get("block_pixels", "graphcspn")) or _canned(case))
+    out = tmp_path / "out"
+    assert script.main(["--configs", "nyu", "--blocks", "1024,2048", "--rounds", "2", "--graphcspn", str(checkout),
+                        "--out", str(out)]) == 0
+    assert calls == [1024, 2048, "graphcspn"] * 2
+    with open(out / "block_size.json") as f:
+        data = json.load(f)
+    assert [r["block_pixels"] for r in data["results"]["nyu"]] == [1024, 2048]
+    assert data["graphcspn"]["nyu"]["rounds"] == 2
+    text = (out / "block_size.md").read_text()
+    assert "| 1024 | 76 | 1.000 | 1.000 | 1.00x | 1.0 | 10 | 3.00x | 3.00x |" in text  # 228 rows: 76 blocks of 3
+    assert "| 2048 | 38 | 2.000 | 2.000 | 0.50x | 1.0 | 10 | 1.50x | 1.50x |" in text
+
+
+def test_graphcspn_needs_its_size_and_a_checkout(script, tmp_path, capsys):
+    (tmp_path / "model").mkdir()
+    (tmp_path / "model" / "graphcspn.py").write_text("")
+    with pytest.raises(SystemExit) as exit_info:
+        script.parse(["--graphcspn", str(tmp_path), "--size", "120x160"])
+    assert exit_info.value.code == 2 and "228x304 only" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:
+        script.parse(["--graphcspn", str(tmp_path / "missing")])
+    assert exit_info.value.code == 2 and "no model/graphcspn.py there" in capsys.readouterr().err

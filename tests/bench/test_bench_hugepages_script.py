@@ -62,3 +62,8 @@ def test_a_graphcspn_path_without_its_module_exits_2(script, tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         script.parse(["--graphcspn", str(tmp_path)])
     assert exit_info.value.code == 2 and "no model/graphcspn.py" in capsys.readouterr().err
+
+
+def test_name_sets_the_results_files_name(script):
+    assert script.parse(["--name", "hugepages_block1024"]).name == "hugepages_block1024"
+    assert script.parse([]).name == "hugepages"

@@ -41,7 +41,8 @@ def test_the_per_edge_form_counts_more_flops_than_the_factored_form():
 
 def test_config_propagation_reads_the_shipped_config():
     shape = programs.config_propagation("nyu")
-    assert shape == {"config": "nyu", "k": 8, "channels": 32, "hidden": 64, "layers": 3, "radius": 4, "steps": 6}
+    assert shape == {"config": "nyu", "k": 8, "channels": 32, "hidden": 64, "layers": 3, "radius": 4, "steps": 6,
+                     "block_pixels": 1024}
     config = programs.model_config(dict(shape, block_pixels=100))
     assert (config.mlp_hidden, config.window_radius, config.propagation_block_pixels) == (64, 4, 100)
 

@@ -1,0 +1,167 @@
+"""Whether the propagation alone can learn to repair a blurred depth edge, over 3-D and over 2-D neighbours, with
+guidance that says which side of the edge a pixel is on and with guidance that says nothing.
+
+    python benchmarks/propagation_learnability.py [--out results/propagation_learnability] [--quick]
+
+A control experiment for the furnished recipe's finding that the trained propagation barely changes D0
+(docs/evaluation.md). Nothing but the propagation is trained, on the dense true depth (MSE), so the question is
+only whether its parameterisation (psi's attention over the k nearest window candidates, phi's feature update) can
+express and find a repair when one exists.
+Scenes (numpy, seeded): IMAGES images of H x W, each two fronto-parallel planes (near 1.5-2.5 m, far 3.5-5 m)
+split by a straight edge of random angle through the middle third; D0 is the true depth blurred by a Gaussian of
+BLUR_PX pixels (the mixed depths a network leaves at an edge); no sparse points. Guidance (C channels): noise of
+std 0.1, and in the "side" variant channel 0 is +1 on the near side and -1 on the far side. Training images and
+evaluation images are drawn with different seeds.
+The propagation is the synthetic config's (`configs/synthetic.py`: k, C, hidden width, MLP layers, window radius,
+T), trained with Adam for STEPS steps; each of the four variants starts from the same initial parameters.
+Reported on the evaluation images: RMSE of D0, of the untrained and the trained propagation, and the one-step
+reach (the truth clipped into the range of the pixel's and its neighbours' D0: the best any one step's weights
+could do, `jaxdc reach`'s bound).
+--quick: 16x24, 2 images, 60 steps (to check that the script runs; its numbers mean little).
+
+Writes propagation_learnability.json and .md in --out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+import time
+
+import cv2
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import nnx
+
+from jaxdc.bench.measure import machine_info
+from jaxdc.bench.report import save_results
+from jaxdc.config import load_config
+from jaxdc.geometry import gather_neighbours
+from jaxdc.model.propagation import Propagation
+
+CONFIG = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "configs", "synthetic.py")
+FULL = dict(height=32, width=48, images=8, steps=400)
+QUICK = dict(height=16, width=24, images=2, steps=60)
+BLUR_PX = 2.0
+FOCAL_PX = 40.0
+LEARNING_RATE = 1e-3
+VARIANTS = (("3-D", "side"), ("3-D", "noise"), ("2-D", "side"), ("2-D", "noise"))  # (neighbours, guidance)
+
+
+def scenes(count: int, height: int, width: int, channels: int, seed: int, side_channel: bool) -> dict:
+    """{"gt", "d0"} (N, H, W, 1) metres and "guidance" (N, H, W, C) of `count` two-plane scenes (module docstring)."""
+    rng = np.random.default_rng(seed)
+    v, u = np.mgrid[0:height, 0:width]
+    gt, d0, guidance = [], [], []
+    for _ in range(count):
+        angle = rng.uniform(0, np.pi)
+        cu, cv = rng.uniform(width / 3, 2 * width / 3), rng.uniform(height / 3, 2 * height / 3)
+        near_side = (u - cu) * np.cos(angle) + (v - cv) * np.sin(angle) > 0
+        depth = np.where(near_side, rng.uniform(1.5, 2.5), rng.uniform(3.5, 5.0)).astype(np.float32)
+        features = rng.normal(0, 0.1, (height, width, channels)).astype(np.float32)
+        if side_channel:
+            features[..., 0] = np.where(near_side, 1.0, -1.0)
+        gt.append(depth)
+        d0.append(cv2.GaussianBlur(depth, (0, 0), BLUR_PX))
+        guidance.append(features)
+    return {"gt": jnp.asarray(np.stack(gt))[..., None], "d0": jnp.asarray(np.stack(d0))[..., None],
+            "guidance": jnp.asarray(np.stack(guidance))}
+
+
+def rmse(depth: jax.Array, gt: jax.Array) -> float:
+    return float(jnp.sqrt(jnp.mean((depth - gt) ** 2)))
+
+
+def one_step_reach(propagation: Propagation, d0: jax.Array, gt: jax.Array, K: jax.Array) -> float:
+    """RMSE of the truth clipped into [min, max] of the pixel's and its valid neighbours' D0."""
+    index, valid, _, _ = propagation.neighbours(d0, K)  # batch 1 for the fixed 2-D pattern: broadcasts
+    d_j = jnp.where(valid, gather_neighbours(d0, index)[..., 0], d0)
+    low, high = jnp.minimum(d0[..., 0], d_j.min(-1)), jnp.maximum(d0[..., 0], d_j.max(-1))
+    return rmse(jnp.clip(gt[..., 0], low, high), gt[..., 0])
+
+
+def run_variant(model_config, sizes: dict, perception_3d: bool, side_channel: bool) -> dict:
+    """Trains one variant's propagation from the shared initial parameters; its evaluation numbers."""
+    config = dataclasses.replace(model_config, perception_3d=perception_3d, replace_sparse=False)
+    propagation = Propagation(config, rngs=nnx.Rngs(0))
+    height, width, count = sizes["height"], sizes["width"], sizes["images"]
+    channels = config.guidance_channels
+    train = scenes(count, height, width, channels, 1, side_channel)
+    test = scenes(count, height, width, channels, 2, side_channel)
+    K = jnp.broadcast_to(jnp.array([[FOCAL_PX, 0, width / 2], [0, FOCAL_PX, height / 2], [0, 0, 1]]), (count, 3, 3))
+    no_sparse = jnp.zeros_like(train["d0"])
+    graphdef, params = nnx.split(propagation)
+    optimizer = optax.adam(LEARNING_RATE)
+
+    def final_depth(params, data):
+        return nnx.merge(graphdef, params)(data["guidance"], data["d0"], no_sparse, K)[-1]
+
+    @jax.jit
+    def step(params, opt_state):
+        loss, grads = jax.value_and_grad(lambda p: jnp.mean((final_depth(p, train) - train["gt"]) ** 2))(params)
+        updates, opt_state = optimizer.update(grads, opt_state, params)
+        return optax.apply_updates(params, updates), opt_state, loss
+
+    evaluate = jax.jit(lambda p: final_depth(p, test))
+    untrained = rmse(evaluate(params), test["gt"])
+    opt_state, losses, started = optimizer.init(params), [], time.time()
+    for _ in range(sizes["steps"]):
+        params, opt_state, loss = step(params, opt_state)
+        losses.append(float(loss))
+    d0_rmse, trained = rmse(test["d0"], test["gt"]), rmse(evaluate(params), test["gt"])
+    tail = max(1, len(losses) // 10)
+    return {"neighbours": "3-D" if perception_3d else "2-D", "guidance": "side" if side_channel else "noise",
+            "d0_rmse": d0_rmse, "untrained_rmse": untrained, "trained_rmse": trained,
+            "trained_gain": 1 - trained / d0_rmse, "untrained_gain": 1 - untrained / d0_rmse,
+            "one_step_reach_rmse": one_step_reach(propagation, test["d0"], test["gt"], K),
+            "train_loss_first": float(np.mean(losses[:tail])), "train_loss_last": float(np.mean(losses[-tail:])),
+            "train_s": time.time() - started}
+
+
+def render(result: dict) -> str:
+    s, m = result["sizes"], result["model"]
+    lines = ["# Can the propagation learn to repair a blurred edge?", "",
+             f"The propagation alone (the synthetic config's: k={m['k']} C={m['channels']} hidden={m['hidden']} "
+             f"L={m['layers']} r={m['radius']} T={m['steps']}), trained on the true depth (MSE, Adam "
+             f"{LEARNING_RATE:g}, {s['steps']} steps) of {s['images']} two-plane scenes of {s['height']}x{s['width']} "
+             f"whose D0 is the truth blurred by {BLUR_PX:g} px; evaluated on {s['images']} other such scenes. "
+             "Guidance \"side\": one channel says which side of the edge a pixel is on; \"noise\": it says nothing. "
+             "Regenerate: `python benchmarks/propagation_learnability.py`.", "",
+             "| neighbours | guidance | D0 RMSE | untrained RMSE | trained RMSE | trained gain over D0 | "
+             "one-step reach RMSE | train loss first / last 10 % |", "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for r in result["variants"]:
+        lines.append(f"| {r['neighbours']} | {r['guidance']} | {r['d0_rmse']:.4f} | {r['untrained_rmse']:.4f} | "
+                     f"{r['trained_rmse']:.4f} | {100 * r['trained_gain']:.1f} % | {r['one_step_reach_rmse']:.4f} | "
+                     f"{r['train_loss_first']:.4f} / {r['train_loss_last']:.4f} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    name = "propagation_learnability"
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=f"results/{name}")
+    parser.add_argument("--quick", action="store_true")
+    args = parser.parse_args(argv)
+    sizes = QUICK if args.quick else FULL
+    model_config = load_config(CONFIG).model
+    variants = []
+    for neighbours, guidance in VARIANTS:
+        variants.append(run_variant(model_config, sizes, neighbours == "3-D", guidance == "side"))
+        print(f"[{time.strftime('%H:%M:%S')}] {neighbours} {guidance}: RMSE {variants[-1]['d0_rmse']:.4f} (D0) -> "
+              f"{variants[-1]['trained_rmse']:.4f}", file=sys.stderr, flush=True)
+    shape = {"k": model_config.num_neighbours, "channels": model_config.guidance_channels,
+             "hidden": model_config.mlp_hidden, "layers": model_config.mlp_layers,
+             "radius": model_config.window_radius, "steps": model_config.propagation_steps}
+    result = {"sizes": sizes, "model": shape, "blur_px": BLUR_PX, "variants": variants}
+    text = render(result)
+    save_results({"machine": machine_info(), "result": result}, text, args.out, name)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,40 @@
+"""benchmarks/propagation_learnability.py: its smoke run trains all four variants and writes both files."""
+
+import json
+
+import numpy as np
+import pytest
+from benchmark_scripts import load_benchmark_script
+
+
+@pytest.fixture(scope="module")
+def script():
+    return load_benchmark_script("propagation_learnability.py")
+
+
+def test_scenes_are_two_planes_blurred_and_the_side_channel_marks_the_near_one(script):
+    data = script.scenes(3, 16, 24, 4, seed=0, side_channel=True)
+    gt, d0, side = (np.asarray(data[key]) for key in ("gt", "d0", "guidance"))
+    for image in range(3):
+        depths = np.unique(gt[image])
+        assert len(depths) == 2 and depths[0] < 2.5 < 3.5 < depths[1]
+        np.testing.assert_array_equal(side[image, ..., 0] > 0, gt[image, ..., 0] == depths[0])
+    # The blur mixes depths at the edge only: D0 is between the two planes and differs from the truth somewhere.
+    assert np.all(d0 >= gt.min() - 1e-5) and np.all(d0 <= gt.max() + 1e-5) and np.abs(d0 - gt).max() > 0.5
+    noise = np.asarray(script.scenes(3, 16, 24, 4, seed=0, side_channel=False)["guidance"])
+    assert np.abs(noise).max() < 1.0  # noise of std 0.1 only: no side channel
+
+
+def test_quick_run_trains_every_variant_and_writes_both_files(script, tmp_path):
+    assert script.main(["--quick", "--out", str(tmp_path)]) == 0
+    with open(tmp_path / "propagation_learnability.json") as f:
+        variants = json.load(f)["result"]["variants"]
+    assert [(v["neighbours"], v["guidance"]) for v in variants] == list(script.VARIANTS)
+    for v in variants:
+        assert v["train_loss_last"] < v["train_loss_first"]  # training moved every variant's parameters downhill
+        assert v["d0_rmse"] == variants[0]["d0_rmse"]  # the same evaluation scenes
+    # With the side channel, the 3-D propagation's trained error is below its untrained error (the same initial
+    # parameters: an untrained network would equal it) and below D0's.
+    three_d_side = variants[0]
+    assert three_d_side["trained_rmse"] < three_d_side["untrained_rmse"] < three_d_side["d0_rmse"]
+    assert "| 3-D | side |" in (tmp_path / "propagation_learnability.md").read_text()
