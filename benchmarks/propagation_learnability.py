@@ -1,5 +1,6 @@
-"""Whether the propagation alone can learn to repair a blurred depth edge, over 3-D and over 2-D neighbours, with
-guidance that says which side of the edge a pixel is on and with guidance that says nothing.
+"""Whether the propagation alone can learn to repair a wrong depth edge (blurred, or a sharp one in the wrong
+place), over 3-D and over 2-D neighbours, with guidance that says which side of the edge a pixel is on and with
+guidance that says nothing.
 
     python benchmarks/propagation_learnability.py [--out results/propagation_learnability] [--quick]
 
@@ -8,16 +9,17 @@ A control experiment for the furnished recipe's finding that the trained propaga
 only whether its parameterisation (psi's attention over the k nearest window candidates, phi's feature update) can
 express and find a repair when one exists.
 Scenes (numpy, seeded): IMAGES images of H x W, each two fronto-parallel planes (near 1.5-2.5 m, far 3.5-5 m)
-split by a straight edge of random angle through the middle third; D0 is the true depth blurred by a Gaussian of
-BLUR_PX pixels (the mixed depths a network leaves at an edge); no sparse points. Guidance (C channels): noise of
+split by a straight edge of random angle through the middle third; no sparse points. D0 is either the true
+depth blurred by a Gaussian of BLUR_PX pixels ("blur": mixed depths at the edge) or the same two planes with the
+edge moved SHIFT_PX pixels into the far plane ("shift": a sharp edge in the wrong place, every D0 on a true plane). Guidance (C channels): noise of
 std 0.1, and in the "side" variant channel 0 is +1 on the near side and -1 on the far side. Training images and
 evaluation images are drawn with different seeds.
 The propagation is the synthetic config's (`configs/synthetic.py`: k, C, hidden width, MLP layers, window radius,
-T), trained with Adam for STEPS steps; each of the four variants starts from the same initial parameters.
+T), trained with Adam for STEPS steps; each of the eight variants starts from the same initial parameters.
 Reported on the evaluation images: RMSE of D0, of the untrained and the trained propagation, and the one-step
 reach (the truth clipped into the range of the pixel's and its neighbours' D0: the best any one step's weights
 could do, `jaxdc reach`'s bound).
---quick: 16x24, 2 images, 60 steps (to check that the script runs; its numbers mean little).
+--quick: 16x24, 2 images, 40 steps (to check that the script runs; its numbers mean little).
 
 Writes propagation_learnability.json and .md in --out.
 """
@@ -45,28 +47,37 @@ from jaxdc.model.propagation import Propagation
 
 CONFIG = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "configs", "synthetic.py")
 FULL = dict(height=32, width=48, images=8, steps=400)
-QUICK = dict(height=16, width=24, images=2, steps=60)
+QUICK = dict(height=16, width=24, images=2, steps=40)
 BLUR_PX = 2.0
+SHIFT_PX = 2.0
 FOCAL_PX = 40.0
 LEARNING_RATE = 1e-3
-VARIANTS = (("3-D", "side"), ("3-D", "noise"), ("2-D", "side"), ("2-D", "noise"))  # (neighbours, guidance)
+# (D0's error, neighbours, guidance)
+VARIANTS = tuple((d0, n, g) for d0 in ("blur", "shift") for n in ("3-D", "2-D") for g in ("side", "noise"))
 
 
-def scenes(count: int, height: int, width: int, channels: int, seed: int, side_channel: bool) -> dict:
-    """{"gt", "d0"} (N, H, W, 1) metres and "guidance" (N, H, W, C) of `count` two-plane scenes (module docstring)."""
+def scenes(count: int, height: int, width: int, channels: int, seed: int, side_channel: bool,
+           d0_error: str = "blur") -> dict:
+    """{"gt", "d0"} (N, H, W, 1) metres and "guidance" (N, H, W, C) of `count` two-plane scenes (module docstring);
+    d0_error "blur" or "shift"."""
     rng = np.random.default_rng(seed)
     v, u = np.mgrid[0:height, 0:width]
     gt, d0, guidance = [], [], []
     for _ in range(count):
         angle = rng.uniform(0, np.pi)
         cu, cv = rng.uniform(width / 3, 2 * width / 3), rng.uniform(height / 3, 2 * height / 3)
-        near_side = (u - cu) * np.cos(angle) + (v - cv) * np.sin(angle) > 0
-        depth = np.where(near_side, rng.uniform(1.5, 2.5), rng.uniform(3.5, 5.0)).astype(np.float32)
+        signed_distance = (u - cu) * np.cos(angle) + (v - cv) * np.sin(angle)  # pixels, > 0 on the near side
+        near, far = rng.uniform(1.5, 2.5), rng.uniform(3.5, 5.0)
+        near_side = signed_distance > 0
+        depth = np.where(near_side, near, far).astype(np.float32)
         features = rng.normal(0, 0.1, (height, width, channels)).astype(np.float32)
         if side_channel:
             features[..., 0] = np.where(near_side, 1.0, -1.0)
         gt.append(depth)
-        d0.append(cv2.GaussianBlur(depth, (0, 0), BLUR_PX))
+        if d0_error == "blur":
+            d0.append(cv2.GaussianBlur(depth, (0, 0), BLUR_PX))
+        else:
+            d0.append(np.where(signed_distance > -SHIFT_PX, near, far).astype(np.float32))
         guidance.append(features)
     return {"gt": jnp.asarray(np.stack(gt))[..., None], "d0": jnp.asarray(np.stack(d0))[..., None],
             "guidance": jnp.asarray(np.stack(guidance))}
@@ -84,14 +95,14 @@ def one_step_reach(propagation: Propagation, d0: jax.Array, gt: jax.Array, K: ja
     return rmse(jnp.clip(gt[..., 0], low, high), gt[..., 0])
 
 
-def run_variant(model_config, sizes: dict, perception_3d: bool, side_channel: bool) -> dict:
+def run_variant(model_config, sizes: dict, d0_error: str, perception_3d: bool, side_channel: bool) -> dict:
     """Trains one variant's propagation from the shared initial parameters; its evaluation numbers."""
     config = dataclasses.replace(model_config, perception_3d=perception_3d, replace_sparse=False)
     propagation = Propagation(config, rngs=nnx.Rngs(0))
     height, width, count = sizes["height"], sizes["width"], sizes["images"]
     channels = config.guidance_channels
-    train = scenes(count, height, width, channels, 1, side_channel)
-    test = scenes(count, height, width, channels, 2, side_channel)
+    train = scenes(count, height, width, channels, 1, side_channel, d0_error)
+    test = scenes(count, height, width, channels, 2, side_channel, d0_error)
     K = jnp.broadcast_to(jnp.array([[FOCAL_PX, 0, width / 2], [0, FOCAL_PX, height / 2], [0, 0, 1]]), (count, 3, 3))
     no_sparse = jnp.zeros_like(train["d0"])
     graphdef, params = nnx.split(propagation)
@@ -114,7 +125,7 @@ def run_variant(model_config, sizes: dict, perception_3d: bool, side_channel: bo
         losses.append(float(loss))
     d0_rmse, trained = rmse(test["d0"], test["gt"]), rmse(evaluate(params), test["gt"])
     tail = max(1, len(losses) // 10)
-    return {"neighbours": "3-D" if perception_3d else "2-D", "guidance": "side" if side_channel else "noise",
+    return {"d0_error": d0_error, "neighbours": "3-D" if perception_3d else "2-D", "guidance": "side" if side_channel else "noise",
             "d0_rmse": d0_rmse, "untrained_rmse": untrained, "trained_rmse": trained,
             "trained_gain": 1 - trained / d0_rmse, "untrained_gain": 1 - untrained / d0_rmse,
             "one_step_reach_rmse": one_step_reach(propagation, test["d0"], test["gt"], K),
@@ -128,13 +139,14 @@ def render(result: dict) -> str:
              f"The propagation alone (the synthetic config's: k={m['k']} C={m['channels']} hidden={m['hidden']} "
              f"L={m['layers']} r={m['radius']} T={m['steps']}), trained on the true depth (MSE, Adam "
              f"{LEARNING_RATE:g}, {s['steps']} steps) of {s['images']} two-plane scenes of {s['height']}x{s['width']} "
-             f"whose D0 is the truth blurred by {BLUR_PX:g} px; evaluated on {s['images']} other such scenes. "
+             f"whose D0 is the truth blurred by {BLUR_PX:g} px (\"blur\") or its edge moved {SHIFT_PX:g} px into the far "
+             f"plane (\"shift\"); evaluated on {s['images']} other such scenes. "
              "Guidance \"side\": one channel says which side of the edge a pixel is on; \"noise\": it says nothing. "
              "Regenerate: `python benchmarks/propagation_learnability.py`.", "",
-             "| neighbours | guidance | D0 RMSE | untrained RMSE | trained RMSE | trained gain over D0 | "
-             "one-step reach RMSE | train loss first / last 10 % |", "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+             "| D0 | neighbours | guidance | D0 RMSE | untrained RMSE | trained RMSE | trained gain over D0 | "
+             "one-step reach RMSE | train loss first / last 10 % |", "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for r in result["variants"]:
-        lines.append(f"| {r['neighbours']} | {r['guidance']} | {r['d0_rmse']:.4f} | {r['untrained_rmse']:.4f} | "
+        lines.append(f"| {r['d0_error']} | {r['neighbours']} | {r['guidance']} | {r['d0_rmse']:.4f} | {r['untrained_rmse']:.4f} | "
                      f"{r['trained_rmse']:.4f} | {100 * r['trained_gain']:.1f} % | {r['one_step_reach_rmse']:.4f} | "
                      f"{r['train_loss_first']:.4f} / {r['train_loss_last']:.4f} |")
     return "\n".join(lines)
@@ -149,14 +161,14 @@ def main(argv: list[str] | None = None) -> int:
     sizes = QUICK if args.quick else FULL
     model_config = load_config(CONFIG).model
     variants = []
-    for neighbours, guidance in VARIANTS:
-        variants.append(run_variant(model_config, sizes, neighbours == "3-D", guidance == "side"))
-        print(f"[{time.strftime('%H:%M:%S')}] {neighbours} {guidance}: RMSE {variants[-1]['d0_rmse']:.4f} (D0) -> "
+    for d0_error, neighbours, guidance in VARIANTS:
+        variants.append(run_variant(model_config, sizes, d0_error, neighbours == "3-D", guidance == "side"))
+        print(f"[{time.strftime('%H:%M:%S')}] {d0_error} {neighbours} {guidance}: RMSE {variants[-1]['d0_rmse']:.4f} (D0) -> "
               f"{variants[-1]['trained_rmse']:.4f}", file=sys.stderr, flush=True)
     shape = {"k": model_config.num_neighbours, "channels": model_config.guidance_channels,
              "hidden": model_config.mlp_hidden, "layers": model_config.mlp_layers,
              "radius": model_config.window_radius, "steps": model_config.propagation_steps}
-    result = {"sizes": sizes, "model": shape, "blur_px": BLUR_PX, "variants": variants}
+    result = {"sizes": sizes, "model": shape, "blur_px": BLUR_PX, "shift_px": SHIFT_PX, "variants": variants}
     text = render(result)
     save_results({"machine": machine_info(), "result": result}, text, args.out, name)
     print(text)

@@ -1,4 +1,4 @@
-"""benchmarks/propagation_learnability.py: its smoke run trains all four variants and writes both files."""
+"""benchmarks/propagation_learnability.py: its scenes, and a smoke run that trains all eight variants."""
 
 import json
 
@@ -23,18 +23,36 @@ def test_scenes_are_two_planes_blurred_and_the_side_channel_marks_the_near_one(s
     assert np.all(d0 >= gt.min() - 1e-5) and np.all(d0 <= gt.max() + 1e-5) and np.abs(d0 - gt).max() > 0.5
     noise = np.asarray(script.scenes(3, 16, 24, 4, seed=0, side_channel=False)["guidance"])
     assert np.abs(noise).max() < 1.0  # noise of std 0.1 only: no side channel
+    # "shift": every D0 on one of the two true planes, the near plane grown into the far one (never the other way).
+    shifted = np.asarray(script.scenes(3, 16, 24, 4, seed=0, side_channel=True, d0_error="shift")["d0"])
+    for image in range(3):
+        near, far = np.unique(gt[image])
+        assert set(np.unique(shifted[image])) == {near, far}
+        assert np.all(shifted[image][gt[image] == near] == near) and np.sum(shifted[image] != gt[image]) > 0
 
 
 def test_quick_run_trains_every_variant_and_writes_both_files(script, tmp_path):
     assert script.main(["--quick", "--out", str(tmp_path)]) == 0
     with open(tmp_path / "propagation_learnability.json") as f:
         variants = json.load(f)["result"]["variants"]
-    assert [(v["neighbours"], v["guidance"]) for v in variants] == list(script.VARIANTS)
+    assert [(v["d0_error"], v["neighbours"], v["guidance"]) for v in variants] == list(script.VARIANTS)
     for v in variants:
-        assert v["train_loss_last"] < v["train_loss_first"]  # training moved every variant's parameters downhill
-        assert v["d0_rmse"] == variants[0]["d0_rmse"]  # the same evaluation scenes
+        if (v["d0_error"], v["neighbours"]) == ("shift", "3-D"):
+            # A pixel's 8 nearest in 3-D lie on its own D0 plane (but where its window holds fewer than 8 of that
+            # plane), so the reach, the untrained and the trained depths are D0's to 0.5 % (the 2-D set repairs
+            # ~20 % of the same D0 in this run), and the loss has almost nothing to follow.
+            for key in ("one_step_reach_rmse", "untrained_rmse", "trained_rmse"):
+                np.testing.assert_allclose(v[key], v["d0_rmse"], rtol=5e-3)
+        else:
+            assert v["train_loss_last"] < v["train_loss_first"]  # training moved the parameters downhill
+        same_d0 = next(w for w in variants if w["d0_error"] == v["d0_error"])
+        assert v["d0_rmse"] == same_d0["d0_rmse"]  # the same evaluation scenes
     # With the side channel, the 3-D propagation's trained error is below its untrained error (the same initial
     # parameters: an untrained network would equal it) and below D0's.
     three_d_side = variants[0]
     assert three_d_side["trained_rmse"] < three_d_side["untrained_rmse"] < three_d_side["d0_rmse"]
-    assert "| 3-D | side |" in (tmp_path / "propagation_learnability.md").read_text()
+    # The shifted edge is within the 2-D set's reach: there the propagation does move D0 (the control of the 3-D
+    # rows' 0.5 % above).
+    shift_2d = next(v for v in variants if (v["d0_error"], v["neighbours"], v["guidance"]) == ("shift", "2-D", "side"))
+    assert shift_2d["trained_rmse"] < 0.95 * shift_2d["d0_rmse"]
+    assert "| blur | 3-D | side |" in (tmp_path / "propagation_learnability.md").read_text()
