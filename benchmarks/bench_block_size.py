@@ -107,9 +107,10 @@ def render(data: dict) -> str:
                                 for m in ("forward", "forward_backward"))
             lines.append(line)
         if anchor:
-            lines += ["", f"GraphCSPN's Graph_Prop in the same rounds (another method at its own settings: 81-channel "
-                      f"guidance, 3x3-pixel nodes, k=16, 3 layers): forward {anchor['modes']['forward']['median_s']:.3f} "
-                      f"s, forward+backward {anchor['modes']['forward_backward']['median_s']:.3f} s."]
+            seconds = {mode: anchor["modes"][mode]["median_s"] for mode in ("forward", "forward_backward")}
+            lines += ["", "GraphCSPN's Graph_Prop in the same rounds (another method at its own settings: 81-channel "
+                      f"guidance, 3x3-pixel nodes, k=16, 3 layers): forward {seconds['forward']:.3f} s, "
+                      f"forward+backward {seconds['forward_backward']:.3f} s."]
         lines.append("")
     lines.append("fwd+bwd vs the config's: the median time at the config's own block size "
                  "(`model.propagation_block_pixels`) over this row's (> 1: this row is faster).")

@@ -3,7 +3,7 @@
     python benchmarks/bench_hugepages.py [--out benchmarks/results] [--graphcspn PATH] [--rounds 2]
         [--name hugepages] [--quick]
 
-Each call of a compiled XLA:CPU program allocates its temporaries afresh (475 MB for the nyu propagation's
+Each call of a compiled XLA:CPU program allocates its temporaries afresh (454 MB for the nyu propagation's
 forward+backward at 228x304). Blocks that large are mapped from the kernel, and each 4 KiB page takes a page
 fault when it is first touched: the kernel zeroes it and maps it, which costs more under a hypervisor.
 `GLIBC_TUNABLES=glibc.malloc.hugetlb=1` (glibc >= 2.35) makes malloc ask for transparent huge pages on such

@@ -251,7 +251,8 @@ def counts_only(args: argparse.Namespace) -> int:
              "FLOPs: XLA's cost analysis of the JAX program of each form, extrapolated over the T steps "
              "(`jaxdc.bench.programs.program_flops`); both implementations of a form run the same maths. Bytes: "
              "the model of `jaxdc.bench.roofline`. XLA temp: the temporary buffers of the compiled JAX program "
-             "(the config's row blocks, `model.propagation_block_pixels`; no remat; CPU). Nothing here is timed, so the machine's load does not enter. "
+             "(the config's row blocks, `model.propagation_block_pixels`; no remat; CPU). Nothing here is timed, so "
+             "the machine's load does not enter. "
              "Regenerate: `python benchmarks/bench_propagation.py --counts-only`.", "",
              "| config | H x W | form | GFLOP forward | GFLOP fwd+bwd | GB moved forward | GB moved fwd+bwd "
              "| XLA temp MB forward | XLA temp MB fwd+bwd |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]

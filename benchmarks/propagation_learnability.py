@@ -11,8 +11,9 @@ express and find a repair when one exists.
 Scenes (numpy, seeded): IMAGES images of H x W, each two fronto-parallel planes (near 1.5-2.5 m, far 3.5-5 m)
 split by a straight edge of random angle through the middle third; no sparse points. D0 is either the true
 depth blurred by a Gaussian of BLUR_PX pixels ("blur": mixed depths at the edge) or the same two planes with the
-edge moved SHIFT_PX pixels into the far plane ("shift": a sharp edge in the wrong place, every D0 on a true plane). Guidance (C channels): noise of
-std 0.1, and in the "side" variant channel 0 is +1 on the near side and -1 on the far side. Training images and
+edge moved SHIFT_PX pixels into the far plane ("shift": a sharp edge in the wrong place, every D0 on a true
+plane). Guidance (C channels): noise of std 0.1, and in the "side" variant channel 0 is +1 on the near side and
+-1 on the far side. Training images and
 evaluation images are drawn with different seeds.
 The propagation is the synthetic config's (`configs/synthetic.py`: k, C, hidden width, MLP layers, window radius,
 T), trained with Adam for STEPS steps; each of the eight variants starts from the same initial parameters.
@@ -39,13 +40,14 @@ import numpy as np
 import optax
 from flax import nnx
 
+from jaxdc.bench import programs
 from jaxdc.bench.measure import machine_info
 from jaxdc.bench.report import save_results
 from jaxdc.config import load_config
 from jaxdc.geometry import gather_neighbours
 from jaxdc.model.propagation import Propagation
 
-CONFIG = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "configs", "synthetic.py")
+CONFIG = "synthetic"  # the config of configs/ whose propagation is trained
 FULL = dict(height=32, width=48, images=8, steps=400)
 QUICK = dict(height=16, width=24, images=2, steps=40)
 BLUR_PX = 2.0
@@ -125,7 +127,8 @@ def run_variant(model_config, sizes: dict, d0_error: str, perception_3d: bool, s
         losses.append(float(loss))
     d0_rmse, trained = rmse(test["d0"], test["gt"]), rmse(evaluate(params), test["gt"])
     tail = max(1, len(losses) // 10)
-    return {"d0_error": d0_error, "neighbours": "3-D" if perception_3d else "2-D", "guidance": "side" if side_channel else "noise",
+    return {"d0_error": d0_error, "neighbours": "3-D" if perception_3d else "2-D",
+            "guidance": "side" if side_channel else "noise",
             "d0_rmse": d0_rmse, "untrained_rmse": untrained, "trained_rmse": trained,
             "trained_gain": 1 - trained / d0_rmse, "untrained_gain": 1 - untrained / d0_rmse,
             "one_step_reach_rmse": one_step_reach(propagation, test["d0"], test["gt"], K),
@@ -135,19 +138,21 @@ def run_variant(model_config, sizes: dict, d0_error: str, perception_3d: bool, s
 
 def render(result: dict) -> str:
     s, m = result["sizes"], result["model"]
-    lines = ["# Can the propagation learn to repair a blurred edge?", "",
+    lines = ["# Can the propagation learn to repair a wrong edge?", "",
              f"The propagation alone (the synthetic config's: k={m['k']} C={m['channels']} hidden={m['hidden']} "
              f"L={m['layers']} r={m['radius']} T={m['steps']}), trained on the true depth (MSE, Adam "
              f"{LEARNING_RATE:g}, {s['steps']} steps) of {s['images']} two-plane scenes of {s['height']}x{s['width']} "
-             f"whose D0 is the truth blurred by {BLUR_PX:g} px (\"blur\") or its edge moved {SHIFT_PX:g} px into the far "
-             f"plane (\"shift\"); evaluated on {s['images']} other such scenes. "
+             f"whose D0 is the truth blurred by {BLUR_PX:g} px (\"blur\") or its edge moved {SHIFT_PX:g} px into "
+             f"the far plane (\"shift\"); evaluated on {s['images']} other such scenes. "
              "Guidance \"side\": one channel says which side of the edge a pixel is on; \"noise\": it says nothing. "
              "Regenerate: `python benchmarks/propagation_learnability.py`.", "",
              "| D0 | neighbours | guidance | D0 RMSE | untrained RMSE | trained RMSE | trained gain over D0 | "
-             "one-step reach RMSE | train loss first / last 10 % |", "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+             "one-step reach RMSE | train loss first / last 10 % |",
+             "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for r in result["variants"]:
-        lines.append(f"| {r['d0_error']} | {r['neighbours']} | {r['guidance']} | {r['d0_rmse']:.4f} | {r['untrained_rmse']:.4f} | "
-                     f"{r['trained_rmse']:.4f} | {100 * r['trained_gain']:.1f} % | {r['one_step_reach_rmse']:.4f} | "
+        lines.append(f"| {r['d0_error']} | {r['neighbours']} | {r['guidance']} | {r['d0_rmse']:.4f} | "
+                     f"{r['untrained_rmse']:.4f} | {r['trained_rmse']:.4f} | {100 * r['trained_gain']:.1f} % | "
+                     f"{r['one_step_reach_rmse']:.4f} | "
                      f"{r['train_loss_first']:.4f} / {r['train_loss_last']:.4f} |")
     return "\n".join(lines)
 
@@ -163,11 +168,9 @@ def main(argv: list[str] | None = None) -> int:
     variants = []
     for d0_error, neighbours, guidance in VARIANTS:
         variants.append(run_variant(model_config, sizes, d0_error, neighbours == "3-D", guidance == "side"))
-        print(f"[{time.strftime('%H:%M:%S')}] {d0_error} {neighbours} {guidance}: RMSE {variants[-1]['d0_rmse']:.4f} (D0) -> "
-              f"{variants[-1]['trained_rmse']:.4f}", file=sys.stderr, flush=True)
-    shape = {"k": model_config.num_neighbours, "channels": model_config.guidance_channels,
-             "hidden": model_config.mlp_hidden, "layers": model_config.mlp_layers,
-             "radius": model_config.window_radius, "steps": model_config.propagation_steps}
+        print(f"[{time.strftime('%H:%M:%S')}] {d0_error} {neighbours} {guidance}: RMSE "
+              f"{variants[-1]['d0_rmse']:.4f} (D0) -> {variants[-1]['trained_rmse']:.4f}", file=sys.stderr, flush=True)
+    shape = {key: value for key, value in programs.config_propagation(CONFIG).items() if key in programs.SHAPE_KEYS}
     result = {"sizes": sizes, "model": shape, "blur_px": BLUR_PX, "shift_px": SHIFT_PX, "variants": variants}
     text = render(result)
     save_results({"machine": machine_info(), "result": result}, text, args.out, name)
