@@ -19,7 +19,10 @@ The propagation is the synthetic config's (`configs/synthetic.py`: k, C, hidden 
 T), trained with Adam for STEPS steps; each of the eight variants starts from the same initial parameters.
 Reported on the evaluation images: RMSE of D0, of the untrained and the trained propagation, and the one-step
 reach (the truth clipped into the range of the pixel's and its neighbours' D0: the best any one step's weights
-could do, `jaxdc reach`'s bound).
+could do, `jaxdc reach`'s bound). Then the blur's width: the 3-D set with noise guidance on D0 blurred by each of
+WIDER_BLURS_PX as well. And each D0's error sorted into `jaxdc reach`'s kinds (`jaxdc.eval.edge_errors`: right
+surface, other surface, between, beyond; over the edge band of `jaxdc eval`), so that a trained network's D0 can
+be set beside these scenes by the kinds' shares.
 --quick: 16x24, 2 images, 40 steps (to check that the script runs; its numbers mean little).
 
 Writes propagation_learnability.json and .md in --out.
@@ -37,13 +40,15 @@ import cv2
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 from flax import nnx
 
 from jaxdc.bench import programs
+from jaxdc.bench.fit_propagation import final_depth, fit_to_truth
 from jaxdc.bench.measure import machine_info
 from jaxdc.bench.report import save_results
 from jaxdc.config import load_config
+from jaxdc.eval.edge_errors import KINDS, ErrorKinds
+from jaxdc.eval.metrics import EdgeBand, get_protocol
 from jaxdc.geometry import gather_neighbours
 from jaxdc.model.propagation import Propagation
 
@@ -51,6 +56,7 @@ CONFIG = "synthetic"  # the config of configs/ whose propagation is trained
 FULL = dict(height=32, width=48, images=8, steps=400)
 QUICK = dict(height=16, width=24, images=2, steps=40)
 BLUR_PX = 2.0
+WIDER_BLURS_PX = (1.0, 4.0, 6.0)  # the blur-width rows: D0 blurred by these as well (3-D set, noise guidance)
 SHIFT_PX = 2.0
 FOCAL_PX = 40.0
 LEARNING_RATE = 1e-3
@@ -59,9 +65,9 @@ VARIANTS = tuple((d0, n, g) for d0 in ("blur", "shift") for n in ("3-D", "2-D") 
 
 
 def scenes(count: int, height: int, width: int, channels: int, seed: int, side_channel: bool,
-           d0_error: str = "blur") -> dict:
+           d0_error: str = "blur", blur_px: float = BLUR_PX) -> dict:
     """{"gt", "d0"} (N, H, W, 1) metres and "guidance" (N, H, W, C) of `count` two-plane scenes (module docstring);
-    d0_error "blur" or "shift"."""
+    d0_error "blur" (a Gaussian of blur_px pixels) or "shift"."""
     rng = np.random.default_rng(seed)
     v, u = np.mgrid[0:height, 0:width]
     gt, d0, guidance = [], [], []
@@ -77,7 +83,7 @@ def scenes(count: int, height: int, width: int, channels: int, seed: int, side_c
             features[..., 0] = np.where(near_side, 1.0, -1.0)
         gt.append(depth)
         if d0_error == "blur":
-            d0.append(cv2.GaussianBlur(depth, (0, 0), BLUR_PX))
+            d0.append(cv2.GaussianBlur(depth, (0, 0), blur_px))
         else:
             d0.append(np.where(signed_distance > -SHIFT_PX, near, far).astype(np.float32))
         guidance.append(features)
@@ -97,37 +103,36 @@ def one_step_reach(propagation: Propagation, d0: jax.Array, gt: jax.Array, K: ja
     return rmse(jnp.clip(gt[..., 0], low, high), gt[..., 0])
 
 
-def run_variant(model_config, sizes: dict, d0_error: str, perception_3d: bool, side_channel: bool) -> dict:
+def d0_error_kinds(sizes: dict, radius: int, d0_error: str, blur_px: float = BLUR_PX) -> dict:
+    """Shares of the edge band's pixels and of D0's squared error there per kind (`jaxdc.eval.edge_errors`, the
+    window of `radius`), on the evaluation scenes of that D0."""
+    data = scenes(sizes["images"], sizes["height"], sizes["width"], 1, 2, False, d0_error, blur_px)
+    kinds = ErrorKinds(get_protocol("synthetic"), EdgeBand(), radius, 1, EdgeBand().threshold / 2, ["d0"])
+    kinds.add_batch({"d0": np.asarray(data["d0"])}, np.asarray(data["gt"]))
+    return {row["kind"]: {"pixel_share": row["pixel_share"], "error_share": row["error_share"]}
+            for row in kinds.record()["rows"] if row["region"] == "edge band" and row["kind"] != "all"}
+
+
+def run_variant(model_config, sizes: dict, d0_error: str, perception_3d: bool, side_channel: bool,
+                blur_px: float = BLUR_PX) -> dict:
     """Trains one variant's propagation from the shared initial parameters; its evaluation numbers."""
     config = dataclasses.replace(model_config, perception_3d=perception_3d, replace_sparse=False)
     propagation = Propagation(config, rngs=nnx.Rngs(0))
     height, width, count = sizes["height"], sizes["width"], sizes["images"]
     channels = config.guidance_channels
-    train = scenes(count, height, width, channels, 1, side_channel, d0_error)
-    test = scenes(count, height, width, channels, 2, side_channel, d0_error)
+    train = scenes(count, height, width, channels, 1, side_channel, d0_error, blur_px)
+    test = scenes(count, height, width, channels, 2, side_channel, d0_error, blur_px)
     K = jnp.broadcast_to(jnp.array([[FOCAL_PX, 0, width / 2], [0, FOCAL_PX, height / 2], [0, 0, 1]]), (count, 3, 3))
-    no_sparse = jnp.zeros_like(train["d0"])
-    graphdef, params = nnx.split(propagation)
-    optimizer = optax.adam(LEARNING_RATE)
-
-    def final_depth(params, data):
-        return nnx.merge(graphdef, params)(data["guidance"], data["d0"], no_sparse, K)[-1]
-
-    @jax.jit
-    def step(params, opt_state):
-        loss, grads = jax.value_and_grad(lambda p: jnp.mean((final_depth(p, train) - train["gt"]) ** 2))(params)
-        updates, opt_state = optimizer.update(grads, opt_state, params)
-        return optax.apply_updates(params, updates), opt_state, loss
-
-    evaluate = jax.jit(lambda p: final_depth(p, test))
-    untrained = rmse(evaluate(params), test["gt"])
-    opt_state, losses, started = optimizer.init(params), [], time.time()
-    for _ in range(sizes["steps"]):
-        params, opt_state, loss = step(params, opt_state)
-        losses.append(float(loss))
-    d0_rmse, trained = rmse(test["d0"], test["gt"]), rmse(evaluate(params), test["gt"])
+    inputs = {split: {"guidance": data["guidance"], "depth": data["d0"], "sparse": jnp.zeros_like(data["d0"]), "K": K}
+              for split, data in (("train", train), ("test", test))}
+    untrained = rmse(final_depth(propagation, inputs["test"]), test["gt"])
+    started = time.time()
+    trained_propagation, losses = fit_to_truth(propagation, inputs["train"], train["gt"],
+                                               jnp.ones(train["gt"].shape, bool), sizes["steps"], LEARNING_RATE)
+    d0_rmse, trained = rmse(test["d0"], test["gt"]), rmse(final_depth(trained_propagation, inputs["test"]), test["gt"])
     tail = max(1, len(losses) // 10)
-    return {"d0_error": d0_error, "neighbours": "3-D" if perception_3d else "2-D",
+    return {"d0_error": d0_error, "blur_px": blur_px if d0_error == "blur" else None,
+            "neighbours": "3-D" if perception_3d else "2-D",
             "guidance": "side" if side_channel else "noise",
             "d0_rmse": d0_rmse, "untrained_rmse": untrained, "trained_rmse": trained,
             "trained_gain": 1 - trained / d0_rmse, "untrained_gain": 1 - untrained / d0_rmse,
@@ -154,6 +159,23 @@ def render(result: dict) -> str:
                      f"{r['untrained_rmse']:.4f} | {r['trained_rmse']:.4f} | {100 * r['trained_gain']:.1f} % | "
                      f"{r['one_step_reach_rmse']:.4f} | "
                      f"{r['train_loss_first']:.4f} / {r['train_loss_last']:.4f} |")
+    lines += ["", "## The blur's width", "",
+              "3-D neighbours, noise guidance, D0 the truth blurred by a Gaussian of each width (the same training).",
+              "", "| blur [px] | D0 RMSE | trained RMSE | trained gain over D0 | one-step reach RMSE |",
+              "| ---: | ---: | ---: | ---: | ---: |"]
+    for r in result["blur_widths"]:
+        lines.append(f"| {r['blur_px']:g} | {r['d0_rmse']:.4f} | {r['trained_rmse']:.4f} | "
+                     f"{100 * r['trained_gain']:.1f} % | {r['one_step_reach_rmse']:.4f} |")
+    lines += ["", "## D0's error by kind", "",
+              "The edge band's pixels (within 3 px of a true depth jump of more than 10 %) sorted by the kind of D0's "
+              f"error against the true depths of the {2 * m['radius'] + 1}x{2 * m['radius'] + 1} window "
+              "(jaxdc/eval/edge_errors.py, `jaxdc reach`'s second table): share of the band's pixels / share of its "
+              "squared error.", "",
+              "| D0 | " + " | ".join(KINDS) + " |", "| --- |" + " ---: |" * len(KINDS)]
+    for row in result["d0_kinds"]:
+        cells = [f"{100 * row['kinds'][k]['pixel_share']:.1f} % / {100 * (row['kinds'][k]['error_share'] or 0):.1f} %"
+                 for k in KINDS]
+        lines.append(f"| {row['d0']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -170,8 +192,16 @@ def main(argv: list[str] | None = None) -> int:
         variants.append(run_variant(model_config, sizes, d0_error, neighbours == "3-D", guidance == "side"))
         print(f"[{time.strftime('%H:%M:%S')}] {d0_error} {neighbours} {guidance}: RMSE "
               f"{variants[-1]['d0_rmse']:.4f} (D0) -> {variants[-1]['trained_rmse']:.4f}", file=sys.stderr, flush=True)
+    same_width = next(v for v in variants if (v["d0_error"], v["neighbours"], v["guidance"]) == ("blur", "3-D", "noise"))
+    widths = [run_variant(model_config, sizes, "blur", True, False, blur) for blur in WIDER_BLURS_PX]
+    widths = sorted(widths + [same_width], key=lambda v: v["blur_px"])
+    d0_kinds = [{"d0": f"blur {blur:g} px", "kinds": d0_error_kinds(sizes, model_config.window_radius, "blur", blur)}
+                for blur in sorted(WIDER_BLURS_PX + (BLUR_PX,))]
+    d0_kinds.append({"d0": f"shift {SHIFT_PX:g} px",
+                     "kinds": d0_error_kinds(sizes, model_config.window_radius, "shift")})
     shape = {key: value for key, value in programs.config_propagation(CONFIG).items() if key in programs.SHAPE_KEYS}
-    result = {"sizes": sizes, "model": shape, "blur_px": BLUR_PX, "shift_px": SHIFT_PX, "variants": variants}
+    result = {"sizes": sizes, "model": shape, "blur_px": BLUR_PX, "shift_px": SHIFT_PX, "variants": variants,
+              "blur_widths": widths, "d0_kinds": d0_kinds}
     text = render(result)
     save_results({"machine": machine_info(), "result": result}, text, args.out, name)
     print(text)

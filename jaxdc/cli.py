@@ -228,6 +228,8 @@ def _reach_parser(sub) -> None:
     p.add_argument("--sparsity", type=_positive_int, default=None,
                    help="sparse points per image (default: the checkpoint's first eval sparsity)")
     p.add_argument("--split", choices=("train", "val", "test"), default=None, help="default: the checkpoint's")
+    p.add_argument("--tolerance", type=float, default=None,
+                   help="relative depth tolerance of the error kinds (default: half eval.edge_threshold)")
     p.add_argument("--out", required=True, help="output folder for reach.json and reach.md")
     p.add_argument("--overwrite", action="store_true", help="replace reach.json / reach.md (default: refuse)")
     p.set_defaults(run=_run_reach)
@@ -237,7 +239,7 @@ def _run_reach(args) -> int:
     _check_output_folder(args.out, "--out")
     from jaxdc.workflows.neighbour_reach import run_reach
     _, table = run_reach(args.checkpoint, args.data, args.out, ks=args.k, sparsity=args.sparsity, split=args.split,
-                         overwrite=args.overwrite)
+                         tolerance=args.tolerance, overwrite=args.overwrite)
     print(f"table: {table}")
     return 0
 

@@ -22,15 +22,19 @@ FORMS = ("factored", "per_edge")
 SHAPE_KEYS = ("k", "channels", "hidden", "layers", "radius", "steps")
 
 
+def propagation_shape(model) -> dict:
+    """The propagation shape (SHAPE_KEYS) of a `ModelConfig`."""
+    return {"k": model.num_neighbours, "channels": model.guidance_channels, "hidden": model.mlp_hidden,
+            "layers": model.mlp_layers, "radius": model.window_radius, "steps": model.propagation_steps}
+
+
 def config_propagation(config_name: str) -> dict:
     """The propagation shape (SHAPE_KEYS) of a config of configs/ (e.g. "nyu"), with its name as `config` and its
     JAX row-block size as `block_pixels` (what the JAX rows run; the torch rows have no blocks)."""
     from jaxdc.config import load_config
 
     model = load_config(config_name).model
-    return {"config": config_name, "k": model.num_neighbours, "channels": model.guidance_channels,
-            "hidden": model.mlp_hidden, "layers": model.mlp_layers, "radius": model.window_radius,
-            "steps": model.propagation_steps, "block_pixels": model.propagation_block_pixels}
+    return {"config": config_name, **propagation_shape(model), "block_pixels": model.propagation_block_pixels}
 
 
 def model_config(case: dict):

@@ -34,6 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import nnx
 
+from jaxdc.eval.edge_errors import ErrorKinds
 from jaxdc.eval.metrics import EdgeBand, MetricAccumulator, Protocol
 from jaxdc.geometry import backproject, gather_neighbours, topk_neighbours_2d, topk_neighbours_3d
 from jaxdc.model.diagnostics import propagation_input
@@ -147,12 +148,23 @@ def row_labels(ks: tuple[int, ...], steps: int = 1) -> list[str]:
     return rows + ([greedy_label(label, steps) for label in sets] if steps > 1 else [])
 
 
+def kind_labels(own_set: str, counterpart_set: str, steps: int) -> list[str]:
+    """The rows scored per kind of error: the input (the kinds are judged on it), the network's prediction, and
+    what T ideal steps reach over its own set, over the same k in the other dimension and over the window (one
+    best step when T = 1)."""
+    reached = (lambda label: greedy_label(label, steps)) if steps > 1 else best_label
+    prediction = trained_label(steps) if steps > 1 else TRAINED_STEP_LABEL
+    return [INPUT_LABEL, prediction] + [reached(label) for label in (own_set, counterpart_set, WINDOW_LABEL)]
+
+
 def reach_scores(model: nnx.Module, batches: Iterable[dict[str, np.ndarray]], protocol: Protocol,
-                 band: EdgeBand, ks: tuple[int, ...]) -> dict[str, MetricAccumulator]:
+                 band: EdgeBand, ks: tuple[int, ...], kinds: ErrorKinds | None = None
+                 ) -> dict[str, MetricAccumulator]:
     """Scores of the rows of `row_labels` (the model's T steps) over the batches.
 
     model: a `DepthCompletionNet`; batches as `jaxdc.data.pipeline.make_eval_batches` yields them (rows with
-    index -1 are padding and not scored); ks: the k of the 3-D and 2-D sets. Returns {row label: accumulator}.
+    index -1 are padding and not scored); ks: the k of the 3-D and 2-D sets; kinds: when given, also fed the
+    rows it names (`jaxdc.eval.edge_errors`). Returns {row label: accumulator}.
     """
     graphdef, state = nnx.split(model)
     labels = row_labels(tuple(ks), model.propagation.steps)
@@ -163,6 +175,8 @@ def reach_scores(model: nnx.Module, batches: Iterable[dict[str, np.ndarray]], pr
         depths = _reach_depths(graphdef, state, *inputs, tuple(ks))
         for label, acc in scores.items():
             acc.add_batch(np.asarray(depths[label])[:n], batch["gt"][:n])
+        if kinds is not None:
+            kinds.add_batch({label: np.asarray(depths[label])[:n] for label in kinds.labels}, batch["gt"][:n])
     return scores
 
 

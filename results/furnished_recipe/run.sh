@@ -273,6 +273,16 @@ for name in full full_seed1 full_seed2 no_attention no_3d_perception no_3d_perce
   [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 \
       --out "evals/reach/$name"
 done
+# The kinds of the input's error (reach.md's second table, `jaxdc.eval.edge_errors`, added after the runs above):
+# the shipped model, its 3-D ablation and long3000 again from their exported model files (their runs' last
+# checkpoints, so the first table comes out the same).
+kinds() {  # name, model file
+  grep -q error_kinds "evals/reach/$1/reach.json" 2>/dev/null || jaxdc reach --checkpoint "$2" --data val --k 8,16 \
+      --out "evals/reach/$1" --overwrite
+}
+kinds scenes100_long6000_photometric10_smoothness001 "$(python -m jaxdc.pretrained furnished)"
+kinds no_3d_perception_scenes100_long6000_photometric10_smoothness001 "$here/models/no_3d_perception_long6000.npz"
+kinds long3000 "$here/models/long3000.npz"
 python "$here/../synthetic_recipe/summarise.py" .
 # The recipe at a larger image size, 144x192 (2.25 times the pixels; the same scenes, cameras and 500 sparse points,
 # so the 7 x 7 window covers a smaller part of the scene): data144 and val144 render data's and val's scenes at that

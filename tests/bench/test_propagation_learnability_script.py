@@ -1,4 +1,4 @@
-"""benchmarks/propagation_learnability.py: its scenes, and a smoke run that trains all eight variants."""
+"""benchmarks/propagation_learnability.py: its scenes, and a smoke run that trains every variant and the width rows."""
 
 import json
 
@@ -34,7 +34,8 @@ def test_scenes_are_two_planes_blurred_and_the_side_channel_marks_the_near_one(s
 def test_quick_run_trains_every_variant_and_writes_both_files(script, tmp_path):
     assert script.main(["--quick", "--out", str(tmp_path)]) == 0
     with open(tmp_path / "propagation_learnability.json") as f:
-        variants = json.load(f)["result"]["variants"]
+        result = json.load(f)["result"]
+    variants = result["variants"]
     assert [(v["d0_error"], v["neighbours"], v["guidance"]) for v in variants] == list(script.VARIANTS)
     for v in variants:
         if (v["d0_error"], v["neighbours"]) == ("shift", "3-D"):
@@ -56,3 +57,16 @@ def test_quick_run_trains_every_variant_and_writes_both_files(script, tmp_path):
     shift_2d = next(v for v in variants if (v["d0_error"], v["neighbours"], v["guidance"]) == ("shift", "2-D", "side"))
     assert shift_2d["trained_rmse"] < 0.95 * shift_2d["d0_rmse"]
     assert "| blur | 3-D | side |" in (tmp_path / "propagation_learnability.md").read_text()
+    # The width rows: every width once, in order, the main table's width being that table's own run.
+    widths = result["blur_widths"]
+    assert [w["blur_px"] for w in widths] == sorted(script.WIDER_BLURS_PX + (script.BLUR_PX,))
+    assert next(w for w in widths if w["blur_px"] == script.BLUR_PX) == next(
+        v for v in variants if (v["d0_error"], v["neighbours"], v["guidance"]) == ("blur", "3-D", "noise"))
+    assert all(w["d0_rmse"] < v["d0_rmse"] for w, v in zip(widths, widths[1:]))  # wider blur, larger D0 error
+    # The kinds: a blur makes mixed depths and never a depth on the other plane; a shift does only that.
+    kinds = {row["d0"]: row["kinds"] for row in result["d0_kinds"]}
+    for name, row in kinds.items():
+        np.testing.assert_allclose(sum(k["pixel_share"] for k in row.values()), 1.0, rtol=1e-9)
+        assert row["other surface"]["pixel_share"] == 0 if name.startswith("blur") else row["between"]["pixel_share"] == 0
+    assert kinds["shift 2 px"]["other surface"]["error_share"] == 1.0 and kinds["blur 1 px"]["between"]["pixel_share"] > 0
+    assert "## D0's error by kind" in (tmp_path / "propagation_learnability.md").read_text()

@@ -9,7 +9,7 @@ from flax import nnx
 from jaxdc.cli import main
 from jaxdc.data.synth import render_dataset
 from jaxdc.eval.reach import INPUT_LABEL, TRAINED_STEP_LABEL, best_label, best_step_depth, greedy_label, \
-    greedy_steps_depth, neighbour_sets, row_labels
+    greedy_steps_depth, neighbour_sets, row_labels, trained_label
 from jaxdc.model.config import ModelConfig
 from jaxdc.model.propagation import Propagation
 from jaxdc.pretrained import shipped_model_path
@@ -128,6 +128,19 @@ def test_reach_command_scores_the_shipped_model_and_never_overwrites(tmp_path, c
         for name in ("3-D k=8", "2-D k=8", "window"):
             assert rows[greedy_label(name, 3)][metric] <= rows[best_label(name)][metric] + 1e-6
     assert "| best step 1, window |" in (out / "reach.md").read_text()
+    # The kinds of the input's error: judged on the input, over the same images, every band pixel in one kind.
+    kinds = record["error_kinds"]
+    assert kinds["labels"] == [INPUT_LABEL, trained_label(3)] + [greedy_label(s, 3) for s in ("3-D k=8", "2-D k=8",
+                                                                                              "window")]
+    assert kinds["tolerance"] == 0.05 and kinds["window_radius"] == 3
+    for region in ("edge band", "rest"):
+        rows_of = [row for row in kinds["rows"] if row["region"] == region]
+        assert sum(row["pixels"] for row in rows_of[:-1]) == rows_of[-1]["pixels"] > 0
+        np.testing.assert_allclose(sum(row["error_share"] or 0 for row in rows_of[:-1]), 1.0, rtol=1e-9)
+        for row in rows_of:  # a greedy step is never worse per pixel, so never worse over any set of pixels
+            if row["pixels"]:
+                assert row["rmse"][greedy_label("window", 3)] <= row["rmse"][INPUT_LABEL] + 1e-6
+    assert "| edge band | other surface |" in (out / "reach.md").read_text()
     # A second run refuses to replace the files (exit 1, naming one), and replaces them with --overwrite.
     with pytest.raises(SystemExit) as refused:
         main(argv)
@@ -135,6 +148,9 @@ def test_reach_command_scores_the_shipped_model_and_never_overwrites(tmp_path, c
     assert main(argv + ["--overwrite", "--k", "4"]) == 0
     record = json.loads((out / "reach.json").read_text())
     assert record["ks"] == [8, 4] and record["own_set"] == "3-D k=8"  # the network's own set stays a row
+    with pytest.raises(SystemExit) as bad_tolerance:
+        main(argv + ["--overwrite", "--tolerance", "1.5"])
+    assert bad_tolerance.value.code == 2 and "--tolerance 1.5" in capsys.readouterr().err
     # More neighbours than the window has candidates (48 at r = 3): exit 2, saying the limit.
     with pytest.raises(SystemExit) as too_many:
         main(argv + ["--overwrite", "--k", "49"])
