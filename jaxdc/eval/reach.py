@@ -20,6 +20,8 @@ Per pixel it is never worse than the previous step (a pixel's own depth is alway
 
 Neighbour sets (`neighbour_sets`), all chosen from the same (2r+1)^2 - 1 window candidates of the model:
   "3-D k=<k>"   the propagation's rule: the k candidates nearest in 3-D to the back-projected depth;
+  "3-D k=<k>, <m> fixed"  for a model with `model.fixed_neighbours` = m: its rule, the m candidates nearest in the
+                image and the k - m others nearest in 3-D;
   "2-D k=<k>"   the ablation's rule: the k candidates nearest in the image (a fixed pattern);
   "window"      every candidate (the union both choose from).
 """
@@ -45,9 +47,10 @@ WINDOW_LABEL = "window"
 REACH_METRICS = ("rmse", "mae", "edge_rmse", "edge_mae", "rest_rmse", "rest_mae")  # the table's columns
 
 
-def set_label(perception_3d: bool, k: int) -> str:
-    """The label of the k nearest in 3-D (the propagation's rule) or in the image (the ablation's)."""
-    return f"{'3-D' if perception_3d else '2-D'} k={k}"
+def set_label(perception_3d: bool, k: int, fixed: int = 0) -> str:
+    """The label of the k nearest in 3-D (the propagation's rule) or in the image (the ablation's); fixed > 0: the
+    3-D set with that many image-nearest slots fixed (`model.fixed_neighbours`)."""
+    return f"{'3-D' if perception_3d else '2-D'} k={k}" + (f", {fixed} fixed" if perception_3d and fixed else "")
 
 
 def best_step_depth(depth: jax.Array, gt: jax.Array, index: jax.Array, valid: jax.Array) -> jax.Array:
@@ -77,16 +80,20 @@ def greedy_steps_depth(depth: jax.Array, gt: jax.Array, steps: int, choose: Call
     return depth
 
 
-def neighbour_sets(depth: jax.Array, K: jax.Array, ks: Iterable[int], radius: int, dilation: int = 1
-                   ) -> dict[str, tuple[jax.Array, jax.Array]]:
+def neighbour_sets(depth: jax.Array, K: jax.Array, ks: Iterable[int], radius: int, dilation: int = 1,
+                   fixed: int = 0) -> dict[str, tuple[jax.Array, jax.Array]]:
     """{label: (index, valid)} of every set in the module docstring on depth (N, H, W, 1) metres, K (N, 3, 3):
-    3-D and 2-D k nearest for each k in ks, then the whole window."""
+    3-D k nearest for each k in ks (and, when fixed > 0, the same with `fixed` image-nearest slots fixed, as a
+    model with `model.fixed_neighbours` chooses them), 2-D k nearest for each k, then the whole window."""
     height, width = depth.shape[1:3]
     points, has_depth = backproject(depth, K), depth > 0
     sets = {}
     for k in ks:
         nbrs = topk_neighbours_3d(points, has_depth, k, radius, dilation)
         sets[set_label(True, k)] = (nbrs.index, nbrs.valid)
+    for k in ks if fixed else ():
+        nbrs = topk_neighbours_3d(points, has_depth, k, radius, dilation, min(fixed, k))
+        sets[set_label(True, k, fixed)] = (nbrs.index, nbrs.valid)
     for k in ks:
         nbrs = topk_neighbours_2d(height, width, k, radius, dilation)
         sets[set_label(False, k)] = (nbrs.index, nbrs.valid)
@@ -95,8 +102,8 @@ def neighbour_sets(depth: jax.Array, K: jax.Array, ks: Iterable[int], radius: in
     return sets
 
 
-@functools.partial(jax.jit, static_argnums=(0, 6))
-def _reach_depths(graphdef, state, rgb, sparse, K, gt, ks):
+@functools.partial(jax.jit, static_argnums=(0, 6, 7))
+def _reach_depths(graphdef, state, rgb, sparse, K, gt, ks, fixed):
     model = nnx.merge(graphdef, state)
     x, depth = propagation_input(model, rgb, sparse)
     propagation = model.propagation
@@ -106,7 +113,8 @@ def _reach_depths(graphdef, state, rgb, sparse, K, gt, ks):
     if steps > 1:
         depths[trained_label(steps)] = trained[-1]
 
-    sets = functools.partial(neighbour_sets, K=K, ks=ks, radius=propagation.radius, dilation=propagation.dilation)
+    sets = functools.partial(neighbour_sets, K=K, ks=ks, radius=propagation.radius, dilation=propagation.dilation,
+                             fixed=fixed)
     on_input = sets(depth)
     for label, (index, valid) in on_input.items():
         depths[best_label(label)] = best_step_depth(depth, gt, index, valid)
@@ -133,16 +141,18 @@ def greedy_label(neighbour_set: str, steps: int) -> str:
     return f"greedy ideal {steps} steps, {neighbour_set}"
 
 
-def set_labels(ks: Iterable[int]) -> list[str]:
-    """The labels of the sets of `neighbour_sets`, in its order: 3-D and 2-D k nearest for each k, the window."""
+def set_labels(ks: Iterable[int], fixed: int = 0) -> list[str]:
+    """The labels of the sets of `neighbour_sets`, in its order: 3-D k nearest for each k, (with fixed > 0 the same
+    with fixed slots,) 2-D k nearest for each k, the window."""
     ks = tuple(ks)
-    return [set_label(True, k) for k in ks] + [set_label(False, k) for k in ks] + [WINDOW_LABEL]
+    hybrid = [set_label(True, k, fixed) for k in ks] if fixed else []
+    return [set_label(True, k) for k in ks] + hybrid + [set_label(False, k) for k in ks] + [WINDOW_LABEL]
 
 
-def row_labels(ks: tuple[int, ...], steps: int = 1) -> list[str]:
+def row_labels(ks: tuple[int, ...], steps: int = 1, fixed: int = 0) -> list[str]:
     """The rows of `reach_scores`, in table order: input, trained step 1, (the prediction,) the best step 1 of each
     set of `neighbour_sets`, then (when steps > 1) the greedy `steps` steps of each set."""
-    sets = set_labels(ks)
+    sets = set_labels(ks, fixed)
     rows = [INPUT_LABEL, TRAINED_STEP_LABEL] + ([trained_label(steps)] if steps > 1 else [])
     rows += [best_label(label) for label in sets]
     return rows + ([greedy_label(label, steps) for label in sets] if steps > 1 else [])
@@ -157,6 +167,11 @@ def kind_labels(own_set: str, counterpart_set: str, steps: int) -> list[str]:
     return [INPUT_LABEL, prediction] + [reached(label) for label in (own_set, counterpart_set, WINDOW_LABEL)]
 
 
+def model_fixed_neighbours(propagation) -> int:
+    """The fixed image-nearest slots of a propagation's 3-D set (`model.fixed_neighbours`; 0 for the 2-D set)."""
+    return propagation.fixed if propagation.perception_3d else 0
+
+
 def reach_scores(model: nnx.Module, batches: Iterable[dict[str, np.ndarray]], protocol: Protocol,
                  band: EdgeBand, ks: tuple[int, ...], kinds: ErrorKinds | None = None
                  ) -> dict[str, MetricAccumulator]:
@@ -167,12 +182,13 @@ def reach_scores(model: nnx.Module, batches: Iterable[dict[str, np.ndarray]], pr
     rows it names (`jaxdc.eval.edge_errors`). Returns {row label: accumulator}.
     """
     graphdef, state = nnx.split(model)
-    labels = row_labels(tuple(ks), model.propagation.steps)
+    fixed = model_fixed_neighbours(model.propagation)
+    labels = row_labels(tuple(ks), model.propagation.steps, fixed)
     scores = {label: MetricAccumulator(protocol, band) for label in labels}
     for batch in batches:
         n = int(np.sum(np.asarray(batch["index"]) >= 0))
         inputs = (jnp.asarray(batch[key], jnp.float32) for key in ("rgb", "sparse", "K", "gt"))
-        depths = _reach_depths(graphdef, state, *inputs, tuple(ks))
+        depths = _reach_depths(graphdef, state, *inputs, tuple(ks), fixed)
         for label, acc in scores.items():
             acc.add_batch(np.asarray(depths[label])[:n], batch["gt"][:n])
         if kinds is not None:

@@ -101,7 +101,7 @@ def _window_sq_distances(points: jnp.ndarray, is_valid: jnp.ndarray, offsets: np
 
 
 def topk_neighbours_3d(
-    points: jnp.ndarray, valid: jnp.ndarray, k: int, radius: int, dilation: int = 1
+    points: jnp.ndarray, valid: jnp.ndarray, k: int, radius: int, dilation: int = 1, fixed: int = 0
 ) -> Neighbours:
     """k nearest window candidates of every pixel by 3-D Euclidean distance (window mode).
 
@@ -112,8 +112,12 @@ def topk_neighbours_3d(
       k: neighbours per pixel (static), k <= (2r+1)^2 - 1.
       radius: window radius r in candidate steps (static).
       dilation: spacing of the candidates in pixels (static).
+      fixed: the first `fixed` slots are the `fixed` image-nearest candidates (`window_offsets` order: 4 = the
+        4-ring) whatever their 3-D distance, the other k - fixed the 3-D nearest of the remaining candidates
+        (static, 0 <= fixed <= k; 0 = all k by 3-D distance).
     Returns:
-      Neighbours with index/distance/valid of shape (N, H, W, k), sorted by increasing distance.
+      Neighbours with index/distance/valid of shape (N, H, W, k), sorted by increasing distance (within the
+      fixed slots and within the others).
     """
     if points.ndim != 4 or points.shape[-1] != 3:
         raise InputDataError("topk_neighbours_3d points", f"expected (N, H, W, 3), got {points.shape}")
@@ -121,8 +125,16 @@ def topk_neighbours_3d(
         raise InputDataError("topk_neighbours_3d valid", f"expected {points.shape[:3] + (1,)}, got {valid.shape}")
     offsets = window_offsets(radius, dilation)
     _check_k(k, len(offsets))
+    if not 0 <= fixed <= k:
+        raise InputDataError("neighbour search", f"fixed = {fixed} slots must lie in 0 .. k = {k}")
     d2, admissible = _window_sq_distances(points, valid > 0, offsets, radius * dilation)
-    return _window_select(d2, admissible, k, offsets, points.shape[2])
+    width = points.shape[2]
+    if fixed == 0:
+        return _window_select(d2, admissible, k, offsets, width)
+    parts = [_window_select(d2[..., :fixed], admissible[..., :fixed], fixed, offsets[:fixed], width)]
+    if k > fixed:
+        parts.append(_window_select(d2[..., fixed:], admissible[..., fixed:], k - fixed, offsets[fixed:], width))
+    return Neighbours(*(jnp.concatenate(fields, axis=-1) for fields in zip(*parts)))
 
 
 @functools.lru_cache(maxsize=32)

@@ -25,6 +25,10 @@ class ModelConfig:
     # at initialisation, learning s times faster in logit space (1 = the paper; docs/model.md)
     attention_logit_scale: float = 1.0
     perception_3d: bool = True  # ablation: False -> neighbours by 2-D image distance
+    # With perception_3d: this many of the k slots are the image-nearest window candidates whatever their 3-D
+    # distance (4: the 4-ring), the others the 3-D nearest of the rest, so a pixel always sees across an edge drawn
+    # in the wrong place (not the paper; 0 = the paper; docs/model.md)
+    fixed_neighbours: int = 0
     # Append the RGB image and the sparse-measurement mask to the guidance, so the propagation's x^0 has C + 4
     # channels and psi sees colour differences between i and j directly (not the paper; docs/model.md)
     image_guidance: bool = False
@@ -44,4 +48,6 @@ class ModelConfig:
                         "window_radius", "window_dilation", "mlp_hidden", "propagation_block_pixels")
         checks.at_least(2, "mlp_layers")
         checks.positive("d0_log_range", "attention_logit_scale")
+        checks.require("fixed_neighbours", 0 <= self.fixed_neighbours <= self.num_neighbours,
+                       f"must lie in 0 .. num_neighbours = {self.num_neighbours}")
         return checks.problems

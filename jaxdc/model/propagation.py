@@ -2,7 +2,8 @@
 
 One step, for every pixel i with guidance feature x_i (C channels; C + 4 with `image_guidance`) and depth d_i:
   1. back-project the current depth with K: p_i = backproject(d, K)_i (metres);
-  2. k nearest window candidates in 3-D (`topk_neighbours_3d`, re-estimated every step) -> N(i);
+  2. k nearest window candidates in 3-D (`topk_neighbours_3d`, re-estimated every step) -> N(i) (with
+     `fixed_neighbours` = m > 0, not the paper: the m image-nearest candidates and the k - m 3-D nearest others);
   3. edge position e_ij = (p_j - p_i) * f / (d_i * R), f = (fx + fy) / 2, R = window_radius * window_dilation:
      the 3-D offset in units of the window's half-width at the query's depth (a window neighbour on the
      same fronto-parallel plane has |e| <= ~1.4; a depth jump of one window width gives e_z ~ 1), so it is
@@ -93,6 +94,7 @@ class Propagation(nnx.Module):
         self.radius = config.window_radius
         self.dilation = config.window_dilation
         self.perception_3d = config.perception_3d
+        self.fixed = config.fixed_neighbours
         self.replace_sparse = config.replace_sparse
         self.remat = config.remat
         self.block_pixels = config.propagation_block_pixels
@@ -154,7 +156,7 @@ class Propagation(nnx.Module):
         extent = float(self.radius * self.dilation)
         if self.perception_3d:
             points = backproject(depth, K)
-            nbrs = topk_neighbours_3d(points, depth > 0, self.k, self.radius, self.dilation)
+            nbrs = topk_neighbours_3d(points, depth > 0, self.k, self.radius, self.dilation, self.fixed)
             focal = 0.5 * (K[:, 0, 0] + K[:, 1, 1])
             scale = focal[:, None, None, None] / (jnp.maximum(depth, DEPTH_EPS) * extent)
             return nbrs.index, nbrs.valid, points, scale

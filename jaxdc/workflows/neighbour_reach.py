@@ -61,7 +61,7 @@ def run_reach(checkpoint: str, data: str, out: str, ks: tuple[int, ...] | None =
     tolerance = band.threshold / 2 if tolerance is None else tolerance
     if not 0 < tolerance < 1:
         raise ConfigError(f"--tolerance {tolerance:g}: must lie strictly between 0 and 1 (relative to the true depth)")
-    own_set = set_label(model_config.perception_3d, k)
+    own_set = set_label(model_config.perception_3d, k, model_config.fixed_neighbours)
     kinds = ErrorKinds(protocol, band, model_config.window_radius, model_config.window_dilation, tolerance,
                        kind_labels(own_set, set_label(not model_config.perception_3d, k),
                                    model_config.propagation_steps))

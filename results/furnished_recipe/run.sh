@@ -307,3 +307,9 @@ python "$here/../synthetic_recipe/summarise.py" .
 [ -f evals/val144/shipped/results.json ] || jaxdc eval --data val144 --out evals/val144/shipped
 [ -f evals/val144/long3000/results.json ] || jaxdc eval --checkpoint "$here/models/long3000.npz" --data val144 \
     --out evals/val144/long3000
+# After `jaxdc reach`'s kinds of error showed a third of the edge band's error to be D0 on another surface of the
+# window (misplaced edges: a pixel's 3-D nearest then all lie on that wrong surface): the recipe with the 4-ring of
+# image neighbours fixed among the k = 8 slots, the other 4 the 3-D nearest of the rest (model.fixed_neighbours=4,
+# not the paper), 1200 steps. Validation only, against full (three seeds) and no_3d_perception.
+variant fixed4 --set model.fixed_neighbours=4
+[ -f evals/reach/fixed4/reach.json ] || jaxdc reach --checkpoint runs/fixed4 --data val --k 8,16 --out evals/reach/fixed4

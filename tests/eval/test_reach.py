@@ -93,6 +93,22 @@ def test_a_larger_neighbour_set_never_has_a_worse_bound():
     assert np.any(error["window"] < error["3-D k=4"] - 1e-3)
 
 
+def test_fixed_slots_reach_across_a_misplaced_edge_where_the_3d_set_cannot():
+    # Two planes, 1 m left of column 8 and 3 m from it; D0 has the edge one column too far right, so column 8 sits
+    # on the near plane: its 3-D nearest are all near-plane pixels, its 4-ring reaches the far plane at column 9.
+    width, height = 16, 6
+    gt = jnp.asarray(np.where(np.arange(width) < 8, 1.0, 3.0).reshape(1, 1, width, 1) * np.ones((1, height, 1, 1)),
+                     jnp.float32)
+    depth = gt.at[:, :, 8].set(1.0)
+    K = jnp.asarray([[[20.0, 0, width / 2], [0, 20.0, height / 2], [0, 0, 1]]], jnp.float32)
+    sets = neighbour_sets(depth, K, (6,), radius=2, fixed=4)
+    assert list(sets) == ["3-D k=6", "3-D k=6, 4 fixed", "2-D k=6", "window"]
+    best = {label: np.asarray(best_step_depth(depth, gt, *nbrs))[0, :, 8, 0] for label, nbrs in sets.items()}
+    np.testing.assert_allclose(best["3-D k=6"], 1.0)  # stuck on the wrong plane
+    np.testing.assert_allclose(best["3-D k=6, 4 fixed"], 3.0)  # repaired in one step
+    assert list(neighbour_sets(depth, K, (6,), radius=2)) == ["3-D k=6", "2-D k=6", "window"]
+
+
 def test_no_propagation_step_beats_the_bound_of_its_own_neighbour_set():
     """The bound holds for what a step really computes (any attention: here a random untrained one)."""
     depth, gt, K = _scene(seed=1)

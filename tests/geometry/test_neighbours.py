@@ -21,7 +21,7 @@ from jaxdc.geometry import (
 )
 from jaxdc.model.config import ModelConfig
 
-_window = jax.jit(topk_neighbours_3d, static_argnames=("k", "radius", "dilation"))
+_window = jax.jit(topk_neighbours_3d, static_argnames=("k", "radius", "dilation", "fixed"))
 _exact = jax.jit(topk_neighbours_exact, static_argnames=("k",))
 _backproject = jax.jit(backproject)
 _gather = jax.jit(gather_neighbours)
@@ -151,6 +151,36 @@ def test_2d_mode_is_k_nearest_in_image():
     assert ring == {(3 + a, 4 + b) for a in (-1, 0, 1) for b in (-1, 0, 1)} - {(3, 4)}
     traced = jax.jit(lambda: topk_neighbours_2d(h, w, k, radius).index)()  # usable inside jit
     np.testing.assert_array_equal(traced, nb.index)
+
+
+@pytest.mark.parametrize("jit", [False, True])
+def test_fixed_slots_are_the_image_ring_and_the_rest_the_3d_nearest_others(jit):
+    # Two fronto-parallel planes, near (1 m) left of column 4 and far (3 m) from it on; pixel (3, 3) is on the near
+    # side, so its 3-D nearest are all near-plane pixels, and with the 4-ring fixed it also sees (3, 4) across.
+    h, w, k, radius = 7, 8, 6, 2
+    depth = np.where(np.arange(w) < 4, 1.0, 3.0).astype(np.float32) * np.ones((h, 1), np.float32)
+    K = jnp.asarray([[[8.0, 0, w / 2], [0, 8.0, h / 2], [0, 0, 1]]])
+    d = jnp.asarray(depth[None, ..., None])
+    points = _backproject(d, K)
+    search = (lambda *a, **kw: _window(*a, **kw)) if jit else topk_neighbours_3d
+    plain = search(points, d > 0, k=k, radius=radius)
+    mixed = search(points, d > 0, k=k, radius=radius, fixed=4)
+    at = lambda nb: [divmod(int(i), w) for i in np.asarray(nb.index)[0, 3, 3]]  # noqa: E731
+    assert set(at(mixed)[:4]) == {(2, 3), (4, 3), (3, 2), (3, 4)}  # the 4-ring, whatever its 3-D distance
+    assert all(u < 4 for _, u in at(plain)) and (3, 4) in at(mixed)
+    # The other slots: the k - 4 3-D nearest of the candidates outside the ring, each slot group sorted by distance.
+    others = [(3 + dv, 3 + du) for dv, du in window_offsets(radius)[4:]]
+    flat = np.asarray(points)[0]
+    dist = sorted(np.linalg.norm(flat[a, b] - flat[3, 3]) for a, b in others)[:k - 4]
+    np.testing.assert_allclose(np.asarray(mixed.distance)[0, 3, 3, 4:], dist, rtol=1e-5)
+    assert np.all(np.diff(np.asarray(mixed.distance)[0, 3, 3, :4]) >= 0)
+    # fixed = 0 is the plain search, bit for bit; fixed = k picks the k image-nearest candidates.
+    np.testing.assert_array_equal(search(points, d > 0, k=k, radius=radius, fixed=0).index, plain.index)
+    all_fixed = search(points, d > 0, k=k, radius=radius, fixed=k)
+    assert set(np.asarray(all_fixed.index)[0, 3, 3].tolist()) == set(
+        np.asarray(topk_neighbours_2d(h, w, k, radius).index)[0, 3, 3].tolist())
+    with pytest.raises(InputDataError, match="fixed = 7"):
+        topk_neighbours_3d(points, d > 0, k=k, radius=radius, fixed=7)
 
 
 def test_gather_values_and_gradients():

@@ -107,6 +107,24 @@ def test_perception_2d_uses_image_distance_neighbours():
     assert not np.array_equal(np.asarray(index_3d)[0], np.asarray(index_2d)[0])
 
 
+def test_fixed_neighbours_add_the_image_ring_to_the_3d_set():
+    # The planes of the test above: with the 4-ring fixed the pixels next to the discontinuity see across it.
+    v, u = np.mgrid[0:H, 0:W].astype(np.float32)
+    depth = jnp.asarray(np.repeat(np.where(u < W // 2, 1.0 + 0.001 * v, 3.0 + 0.001 * v)[None, :, :, None], 2, axis=0))
+    x, _, sparse, K = _inputs(0)
+    config = dataclasses.replace(BASE, fixed_neighbours=4)
+    prop = Propagation(config, rngs=nnx.Rngs(1))
+    index = np.asarray(prop.neighbours(depth, K)[0])
+    expected = topk_neighbours_3d(backproject(depth, K), depth > 0, BASE.num_neighbours, BASE.window_radius, fixed=4)
+    np.testing.assert_array_equal(index, np.asarray(expected.index))
+    assert (index[:, 4:8, W // 2 - 1] % W >= W // 2).any()  # the 3-D set alone never does (test above)
+    # The efficient form computes the same step over these slots as the literal per-edge one.
+    fast, slow = (prop.step(x, depth, sparse, K, per_edge=per_edge) for per_edge in (False, True))
+    for a, b in zip(fast, slow):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-5, rtol=1e-5)
+    assert ModelConfig(fixed_neighbours=9).problems() and not ModelConfig(fixed_neighbours=8).problems()
+
+
 @pytest.mark.parametrize("replace", [True, False])
 def test_replace_sparse_reinserts_measurements(replace):
     prop = Propagation(dataclasses.replace(BASE, replace_sparse=replace), rngs=nnx.Rngs(0))
