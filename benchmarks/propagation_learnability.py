@@ -16,7 +16,8 @@ plane). Guidance (C channels): noise of std 0.1, and in the "side" variant chann
 -1 on the far side. Training images and
 evaluation images are drawn with different seeds.
 The propagation is the synthetic config's (`configs/synthetic.py`: k, C, hidden width, MLP layers, window radius,
-T), trained with Adam for STEPS steps; each of the eight variants starts from the same initial parameters.
+T), trained with Adam for STEPS steps; each of the eight variants (and each width row) starts from the same
+initial parameters.
 Reported on the evaluation images: RMSE of D0, of the untrained and the trained propagation, and the one-step
 reach (the truth clipped into the range of the pixel's and its neighbours' D0: the best any one step's weights
 could do, `jaxdc reach`'s bound). Then the blur's width: the 3-D set with noise guidance on D0 blurred by each of
