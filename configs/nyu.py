@@ -3,8 +3,8 @@
 Run: `jaxdc poses --config configs/nyu.py --data data/nyudepthv2 --split train`, then
 `jaxdc train --config configs/nyu.py`
 (`--set data.root=...` for another location), then `jaxdc eval --checkpoint runs/nyu --data data/nyudepthv2`.
-Run time on 2 CPU cores: not practical. The whole train step of this network runs at 0.16 images/s
-at batch 1 with `model.remat` (benchmarks/results/train_step.md), so 60 epochs take months;
+Run time on 2 CPU cores: not practical. The whole train step of this network runs at 0.105 images/s
+at batch 1 with `model.remat` (benchmarks/results/train_step.md, a 2-core AMD VM), so 60 epochs take months;
 the config is meant for a GPU, where it has not yet been measured. Expected result: not yet measured.
 """
 

@@ -4,7 +4,7 @@ Run: `jaxdc poses --config configs/void.py --data data/void_release/void_500 --s
 `jaxdc train --config configs/void.py`
 (`--set data.root=...` for another location), then
 `jaxdc eval --checkpoint runs/void --data data/void_release/void_500`.
-Run time on 2 CPU cores: not practical. The whole train step of this network runs at 0.16 images/s
+Run time on 2 CPU cores: not practical. The whole train step of this network runs at 0.105 images/s
 at batch 1 with `model.remat` already at NYU's 228x304 (benchmarks/results/train_step.md), and VOID's
 frames are 480x640, so 60 epochs take months; the config is meant for a GPU, where it has not yet been
 measured. Expected result: not yet measured.

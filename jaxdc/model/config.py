@@ -6,6 +6,8 @@ import dataclasses
 
 from jaxdc.field_checks import FieldChecks
 
+D0_STRIDES = (1, 2, 4, 8)  # the decoder's output resolutions: 1/1 .. 1/8 of the (padded) input
+
 
 @dataclasses.dataclass(frozen=True)
 class ModelConfig:
@@ -14,6 +16,10 @@ class ModelConfig:
     guidance_channels: int = 32  # C: channels of the guidance feature map fed to propagation
     norm_groups: int = 8  # GroupNorm groups per layer (fewer when a layer's width is not divisible)
     d0_log_range: float = 3.0  # D0 = reference * exp(r * tanh(o / r)): at most e^r times off the reference
+    # D0's head reads the decoder at 1/d0_stride resolution and its correction o is upsampled bilinearly, so D0's
+    # depth edges are ramps (mixed depths) rather than steps drawn in the wrong place; 1, 2, 4 or 8 (not the paper;
+    # 1 = the paper; docs/model.md)
+    d0_stride: int = 1
     propagation_steps: int = 6  # T: propagation iterations; the depth after each is returned
     num_neighbours: int = 8  # k: neighbours per pixel, re-estimated every step
     window_radius: int = 4  # r: candidates are the (2r+1)^2 pixels around each pixel (r = 4: 99.9 % exact 3-D kNN)
@@ -44,6 +50,7 @@ class ModelConfig:
         """Values no network can be built with (`jaxdc.field_checks`); [] when the section is usable."""
         checks = FieldChecks("model", self)
         checks.one_of("encoder_depth", (10, 18, 34))
+        checks.one_of("d0_stride", D0_STRIDES)
         checks.at_least(1, "base_width", "guidance_channels", "norm_groups", "propagation_steps", "num_neighbours",
                         "window_radius", "window_dilation", "mlp_hidden", "propagation_block_pixels")
         checks.at_least(2, "mlp_layers")

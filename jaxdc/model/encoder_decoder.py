@@ -11,7 +11,9 @@ Layout (w = base_width, input H x W):
 Each stage is a list of BasicBlocks ([2, 2, 2, 2] for 18 layers, [3, 4, 6, 3] for 34; [1, 1, 1, 1] for a 10-layer
 variant that keeps CPU tests and demos fast), the first with stride 2
 and a 1x1 projection shortcut. Every decoder block is 2x bilinear upsampling, concatenation with the skip,
-two 3x3 conv + norm + ReLU.
+two 3x3 conv + norm + ReLU. With `d0_stride` = s > 1 (not the paper) the D0 head reads the decoder's 1/s level
+instead (channels w at 1/2, 2w at 1/4, 4w at 1/8) and its output is upsampled bilinearly to 1/1, so D0 is smooth
+across its depth edges (docs/model.md says why).
 
 Normalisation: GroupNorm everywhere. It normalises per sample, so it behaves the same for batch 1 and 12 and
 the network computes the same function in training and evaluation; there are no running statistics, so the
@@ -128,8 +130,12 @@ class EncoderDecoder(nnx.Module):
             ups.append(UpBlock(cin, cskip, cskip, g, rngs=rngs))
             cin = cskip
         self.ups = nnx.List(ups)
+        # D0's head reads the output of up block `depth_level` (resolution 1 / d0_stride).
+        self.depth_level = LEVELS - 1 - (config.d0_stride.bit_length() - 1)
+        head_channels = list(reversed(skips))[self.depth_level]
         # Zero-initialised: D0 starts at the reference (scaffold or mean sparse depth), see the module docstring.
-        self.depth_head = nnx.Conv(w, 1, (3, 3), padding="SAME", kernel_init=nnx.initializers.zeros, rngs=rngs)
+        self.depth_head = nnx.Conv(head_channels, 1, (3, 3), padding="SAME", kernel_init=nnx.initializers.zeros,
+                                   rngs=rngs)
         self.guidance_head = nnx.Conv(w, config.guidance_channels, (3, 3), padding="SAME", rngs=rngs)
 
     def __call__(self, rgb: jax.Array, sparse: jax.Array, scaffold: jax.Array | None = None
@@ -162,11 +168,13 @@ class EncoderDecoder(nnx.Module):
                 x = block(x)
             skips.append(x)
         skips.pop()  # the deepest stage output is the decoder input, not a skip
-        for up in self.ups:
+        for level, up in enumerate(self.ups):
             x = up(x, skips.pop())
-        x = x[:, :h, :w]
+            if level == self.depth_level:
+                o = self.depth_head(x)
+        # With d0_stride > 1 the correction is a coarse map made smooth by the upsampling: D0 blurs its edges.
+        o = jax.image.resize(o, x.shape[:3] + (1,), method="linear")[:, :h, :w]
         reference = scale if scaffold is None else scaffold
-        o = self.depth_head(x)
         d0 = reference * jnp.exp(self.log_range * jnp.tanh(o / self.log_range))
-        return d0, self.guidance_head(x)
+        return d0, self.guidance_head(x[:, :h, :w])
 

@@ -283,7 +283,6 @@ kinds() {  # name, model file
 kinds scenes100_long6000_photometric10_smoothness001 "$(python -m jaxdc.pretrained furnished)"
 kinds no_3d_perception_scenes100_long6000_photometric10_smoothness001 "$here/models/no_3d_perception_long6000.npz"
 kinds long3000 "$here/models/long3000.npz"
-python "$here/../synthetic_recipe/summarise.py" .
 # The recipe at a larger image size, 144x192 (2.25 times the pixels; the same scenes, cameras and 500 sparse points,
 # so the 7 x 7 window covers a smaller part of the scene): data144 and val144 render data's and val's scenes at that
 # size. Evaluated on val144 against the baselines at the same size, so it is compared with the 96x128 runs through
@@ -313,3 +312,14 @@ python "$here/../synthetic_recipe/summarise.py" .
 # not the paper), 1200 steps. Validation only, against full (three seeds) and no_3d_perception.
 variant fixed4 --set model.fixed_neighbours=4
 [ -f evals/reach/fixed4/reach.json ] || jaxdc reach --checkpoint runs/fixed4 --data val --k 8,16 --out evals/reach/fixed4
+# After fixed4: whether a D0 that blurs its edges (mixed depths, which the 3-D set can reach, where steps drawn in
+# the wrong place are out of its reach: results/propagation_learnability) lets the 3-D propagation repair it. D0's
+# head reads the decoder at 1/2 and 1/4 and is upsampled bilinearly (model.d0_stride, not the paper), 1200 steps,
+# with stride 2's 3-D ablation. Validation only, against full (three seeds) and no_3d_perception.
+variant d0_stride2 --set model.d0_stride=2
+variant no_3d_perception_d0_stride2 --set model.d0_stride=2 --set model.perception_3d=False
+variant d0_stride4 --set model.d0_stride=4
+for name in d0_stride2 no_3d_perception_d0_stride2 d0_stride4; do
+  [ -f "evals/reach/$name/reach.json" ] || jaxdc reach --checkpoint "runs/$name" --data val --k 8,16 --out "evals/reach/$name"
+done
+python "$here/../synthetic_recipe/summarise.py" .

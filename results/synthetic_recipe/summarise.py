@@ -38,7 +38,8 @@ RUNS = ("full", "no_attention", "no_3d_perception", "full_seed1", "no_3d_percept
         "long3000_photometric10_smoothness001", "scenes100_long6000_photometric10_smoothness001_step4500",
         "scenes100_long6000_photometric10_smoothness001",
         "no_3d_perception_scenes100_long6000_photometric10_smoothness001_step3000",
-        "no_3d_perception_scenes100_long6000_photometric10_smoothness001")
+        "no_3d_perception_scenes100_long6000_photometric10_smoothness001", "fixed4", "d0_stride2",
+        "no_3d_perception_d0_stride2", "d0_stride4")
 # The runs whose test evaluation is read against the learning targets, each with its 3-D ablation: the recipe,
 # and the changes of it chosen on the validation scenes (furnished style: training length, then 100 scenes, 6000 steps
 # and the photometric and smoothness weights; the second is the shipped furnished model).

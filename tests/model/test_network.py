@@ -12,7 +12,7 @@ from flax import nnx
 
 from jaxdc.errors import InputDataError
 from jaxdc.model import DepthCompletionNet, ModelConfig, scaffold_depth
-from jaxdc.model.encoder_decoder import BasicBlock
+from jaxdc.model.encoder_decoder import BasicBlock, EncoderDecoder
 
 # 24 x 40 is not a multiple of 16: the encoder-decoder's padding path is exercised too.
 N, H, W, T = 2, 24, 40, 2
@@ -121,3 +121,46 @@ def test_image_guidance_appends_the_image_and_the_mask_for_the_propagation():
     np.testing.assert_array_equal(np.asarray(again), np.asarray(out["depths"]))
     blind = net.propagation(out["guidance"].at[..., c:c + 3].set(0.0), out["d0"], batch["sparse"], batch["K"])
     assert np.abs(np.asarray(blind) - np.asarray(out["depths"])).max() > 1e-4
+
+
+class _Recording(nnx.Module):
+    """A layer that keeps each output it returns (eager calls only)."""
+
+    def __init__(self, layer: nnx.Module):
+        self.layer = layer
+        self.outputs: list = []
+
+    def __call__(self, x: jax.Array) -> jax.Array:
+        self.outputs.append(self.layer(x))
+        return self.outputs[-1]
+
+
+@pytest.mark.parametrize("stride", [1, 2, 4, 8])
+def test_d0_stride_upsamples_the_heads_coarse_correction(stride):
+    # The D0 head reads the decoder at 1/stride of the input padded to 32 x 48, and D0 is the reference times
+    # exp(r tanh(o / r)) of its output o upsampled bilinearly to 1/1 and cropped: rebuilt here from o itself. The
+    # same o upsampled by nearest neighbour (a D0 with steps at the coarse cells' borders) is told apart.
+    config = dataclasses.replace(CONFIG, d0_stride=stride)
+    net = EncoderDecoder(config, rngs=nnx.Rngs(0))
+    net.depth_head.kernel[...] = 0.3 * jax.random.normal(jax.random.key(1), net.depth_head.kernel.shape)
+    net.depth_head = _Recording(net.depth_head)
+    batch = _batch(0)
+    scaffold = scaffold_depth(jnp.asarray(batch["sparse"]))
+    d0, guidance = net(jnp.asarray(batch["rgb"]), jnp.asarray(batch["sparse"]), scaffold)
+    (o,) = net.depth_head.outputs
+    assert o.shape == (N, 32 // stride, 48 // stride, 1) and guidance.shape == (N, H, W, CONFIG.guidance_channels)
+    r = config.d0_log_range
+
+    def rebuilt(method):
+        up = jax.image.resize(o, (N, 32, 48, 1), method=method)[:, :H, :W]
+        return np.asarray(scaffold * jnp.exp(r * jnp.tanh(up / r)))
+
+    np.testing.assert_allclose(np.asarray(d0), rebuilt("linear"), rtol=1e-6)
+    if stride > 1:
+        assert np.abs(np.asarray(d0) / rebuilt("nearest") - 1).max() > 1e-2
+    assert ModelConfig(d0_stride=stride).problems() == []
+
+
+def test_d0_stride_must_be_a_decoder_level():
+    assert any("d0_stride" in problem for problem in ModelConfig(d0_stride=3).problems())
+    assert any("d0_stride" in problem for problem in ModelConfig(d0_stride=16).problems())
