@@ -171,10 +171,13 @@ class EncoderDecoder(nnx.Module):
         for level, up in enumerate(self.ups):
             x = up(x, skips.pop())
             if level == self.depth_level:
-                o = self.depth_head(x)
-        # With d0_stride > 1 the correction is a coarse map made smooth by the upsampling: D0 blurs its edges.
-        o = jax.image.resize(o, x.shape[:3] + (1,), method="linear")[:, :h, :w]
+                head_input = x
+        padded, x = x.shape, x[:, :h, :w]
+        if self.depth_level == len(self.ups) - 1:  # d0_stride 1: the head sees the cropped features, as the paper's
+            o = self.depth_head(x)
+        else:  # a coarse correction made smooth by the upsampling: D0 draws ramps across its edges
+            o = jax.image.resize(self.depth_head(head_input), padded[:3] + (1,), method="linear")[:, :h, :w]
         reference = scale if scaffold is None else scaffold
         d0 = reference * jnp.exp(self.log_range * jnp.tanh(o / self.log_range))
-        return d0, self.guidance_head(x[:, :h, :w])
+        return d0, self.guidance_head(x)
 

@@ -139,7 +139,8 @@ class _Recording(nnx.Module):
 def test_d0_stride_upsamples_the_heads_coarse_correction(stride):
     # The D0 head reads the decoder at 1/stride of the input padded to 32 x 48, and D0 is the reference times
     # exp(r tanh(o / r)) of its output o upsampled bilinearly to 1/1 and cropped: rebuilt here from o itself. The
-    # same o upsampled by nearest neighbour (a D0 with steps at the coarse cells' borders) is told apart.
+    # same o upsampled by nearest neighbour (a D0 with steps at the coarse cells' borders) is told apart. At stride 1
+    # the head reads the cropped features, as before the option existed (the torch reference's parity test).
     config = dataclasses.replace(CONFIG, d0_stride=stride)
     net = EncoderDecoder(config, rngs=nnx.Rngs(0))
     net.depth_head.kernel[...] = 0.3 * jax.random.normal(jax.random.key(1), net.depth_head.kernel.shape)
@@ -148,11 +149,12 @@ def test_d0_stride_upsamples_the_heads_coarse_correction(stride):
     scaffold = scaffold_depth(jnp.asarray(batch["sparse"]))
     d0, guidance = net(jnp.asarray(batch["rgb"]), jnp.asarray(batch["sparse"]), scaffold)
     (o,) = net.depth_head.outputs
-    assert o.shape == (N, 32 // stride, 48 // stride, 1) and guidance.shape == (N, H, W, CONFIG.guidance_channels)
+    assert o.shape == ((N, H, W, 1) if stride == 1 else (N, 32 // stride, 48 // stride, 1))
+    assert guidance.shape == (N, H, W, CONFIG.guidance_channels)
     r = config.d0_log_range
 
     def rebuilt(method):
-        up = jax.image.resize(o, (N, 32, 48, 1), method=method)[:, :H, :W]
+        up = o if stride == 1 else jax.image.resize(o, (N, 32, 48, 1), method=method)[:, :H, :W]
         return np.asarray(scaffold * jnp.exp(r * jnp.tanh(up / r)))
 
     np.testing.assert_allclose(np.asarray(d0), rebuilt("linear"), rtol=1e-6)
