@@ -41,10 +41,14 @@ def checkpoints(val_dir: str, run: str) -> dict[int, dict]:
     return dict(sorted(found.items()))
 
 
+def _best(steps: dict[int, dict]) -> int:
+    """The step of lowest RMSE of the network (not of its D0)."""
+    return min(steps, key=lambda step: steps[step]["ours"]["rmse"])
+
+
 def choose(val_dir: str) -> dict[str, int]:
-    """run -> its step of lowest validation RMSE (the network's)."""
-    return {run: min(steps, key=lambda s: steps[s]["ours"]["rmse"])
-            for run in RUNS for steps in [checkpoints(val_dir, run)]}
+    """run -> its step of lowest validation RMSE."""
+    return {run: _best(checkpoints(val_dir, run)) for run in RUNS}
 
 
 def _row(name: str, s: dict) -> str:
@@ -64,10 +68,11 @@ def _table(title: str, rows: list[tuple[str, dict]]) -> list[str]:
 
 
 def report(val_dir: str, test_dir: str) -> str:
-    chosen = choose(val_dir)
-    val_rows = [(name, _summary(os.path.join(val_dir, name))) for name in AS_IS]
+    val_rows, chosen = [(name, _summary(os.path.join(val_dir, name))) for name in AS_IS], {}
     for run in RUNS:
-        val_rows += [(f"{run} step {step}", s) for step, s in checkpoints(val_dir, run).items()]
+        steps = checkpoints(val_dir, run)
+        chosen[run] = _best(steps)
+        val_rows += [(f"{run} step {step}", s) for step, s in steps.items()]
     test_rows = [(name, _summary(os.path.join(test_dir, name))) for name in AS_IS]
     test_rows += [(f"{run} step {chosen[run]}", _summary(os.path.join(test_dir, run))) for run in RUNS]
     lines = ["# Fine-tuning the shipped model on unlabelled `rooms` sequences (TUM format)", "",
