@@ -3,8 +3,9 @@
 Window mode (the one the propagation uses): the candidates of pixel (v, u) are the (2r+1)^2 - 1 pixels
 (v + dv * dilation, u + du * dilation), |dv|, |du| <= r, other than itself. Candidate points come from
 fixed-size shifted slices of a zero-padded point map, so time and memory are O(H * W * (2r+1)^2) and no
-data-dependent shape appears. Candidates outside the image or without valid depth (and the pixel itself)
-are masked with +inf before `lax.top_k` picks the k smallest squared 3-D distances.
+data-dependent shape appears. Each candidate's squared 3-D distance becomes an integer sort key holding its
+slot in the low bits (+inf for candidates outside the image, without valid depth, or of an invalid query),
+and a sorting network (`jaxdc.geometry.smallest`) picks the k smallest keys of every pixel at once.
 
 Every mode returns a `Neighbours` tuple. Unfilled slots (fewer than k admissible candidates, or a query
 pixel without valid depth) have valid = False, index = the query pixel itself and distance = 0: finite
@@ -18,12 +19,12 @@ from __future__ import annotations
 import functools
 from typing import NamedTuple
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
 from jaxdc.errors import InputDataError
+from jaxdc.geometry.smallest import merge_smallest, sort_keys
 
 
 class Neighbours(NamedTuple):
@@ -38,7 +39,7 @@ def window_offsets(radius: int, dilation: int = 1) -> np.ndarray:
     """Candidate offsets (M, 2) int32 [dv, du] in pixels, M = (2r+1)^2 - 1, self excluded.
 
     Sorted by image distance (ties in raster order), so equal 3-D distances resolve towards the
-    image-nearest candidate (`lax.top_k` keeps the lower position on ties).
+    image-nearest candidate (the window search's keys order equal distances by slot).
     """
     if radius < 1 or dilation < 1:
         raise InputDataError("window_offsets", f"radius and dilation must be >= 1, got {radius}, {dilation}")
@@ -60,44 +61,80 @@ def _select(d2: jnp.ndarray, admissible: jnp.ndarray, k: int) -> tuple[jnp.ndarr
     """k smallest admissible squared distances along the last axis: (slot int32, distance, valid bool)."""
     negative, slot = lax.top_k(-jnp.where(admissible, d2, jnp.inf), k)
     valid = jnp.isfinite(negative)
-    # The clamp keeps the sqrt gradient finite for (degenerate) coincident points.
-    distance = jnp.where(valid, jnp.sqrt(jnp.maximum(jnp.where(valid, -negative, 1.0), 1e-12)), 0.0)
-    return slot.astype(jnp.int32), distance, valid
+    return slot.astype(jnp.int32), _distance(-negative, valid), valid
 
 
-def _window_select(
-    d2: jnp.ndarray, admissible: jnp.ndarray, k: int, offsets: np.ndarray, width: int
-) -> Neighbours:
-    """Top-k over window candidates (N, H, W, M), mapped from candidate slots to flat pixel indices."""
-    slot, distance, valid = _select(d2, admissible, k)
-    height = d2.shape[1]
-    query = jnp.arange(height * width, dtype=jnp.int32).reshape(1, height, width, 1)
-    flat_offsets = jnp.asarray(offsets[:, 0] * width + offsets[:, 1], dtype=jnp.int32)
-    index = jnp.where(valid, query + flat_offsets[slot], query)
-    return Neighbours(index, distance, valid)
+def _distance(d2: jnp.ndarray, valid: jnp.ndarray) -> jnp.ndarray:
+    """sqrt(d2) where valid, 0 elsewhere; the clamp keeps the gradient finite for (degenerate) coincident points."""
+    return jnp.where(valid, jnp.sqrt(jnp.maximum(jnp.where(valid, d2, 1.0), 1e-12)), 0.0)
 
 
-def _window_sq_distances(points: jnp.ndarray, is_valid: jnp.ndarray, offsets: np.ndarray, pad: int):
-    """Squared 3-D distances to every window candidate and their admissibility, each (N, H, W, M).
+_INF_BITS = int(np.array(np.inf, np.float32).view(np.int32))  # above the bits of every finite float32 >= 0
+_MISSING = int(np.iinfo(np.int32).max)  # the key of a padding slot: above every real key, +inf's included
 
-    A `lax.scan` over the offsets slices a zero-padded (4, N, H, W) stack of X, Y, Z and validity:
-    compile time does not grow with the window, and the coordinate-plane layout keeps each step a
-    dense elementwise pass (the faster layout on CPU; measurements in benchmarks/README.md).
+
+def slot_bits(candidates: int) -> int:
+    """Low mantissa bits of a window key that hold the candidate's slot (0 .. candidates - 1)."""
+    return max(1, (candidates - 1).bit_length())
+
+
+def _nearest_window_keys(points: jnp.ndarray, is_valid: jnp.ndarray, offsets: np.ndarray, slots: np.ndarray,
+                         pad: int, k: int, candidates: int) -> jnp.ndarray:
+    """The k smallest sort keys of the window candidates `offsets` (slots `slots`) of every pixel: (N, H, W, k).
+
+    A key is the float32 squared 3-D distance's bit pattern (monotone in the value for values >= 0) with its
+    low `slot_bits(candidates)` bits replaced by the candidate's slot, so keys order candidates by distance,
+    distances within a relative 2^-(23 - slot_bits) count as equal and resolve towards the lower slot (the
+    image-nearer candidate), and the slot is read back from the key. Inadmissible candidates (outside the
+    image, without valid depth, or of an invalid query) get the bits of +inf, padding slots (of the last
+    chunk, and the start of the scan) the int32 maximum.
+
+    A `lax.scan` over chunks of n = 2^ceil(log2 k) offsets slices each candidate from a zero-padded
+    (4, N, H, W) stack of X, Y, Z and validity, sorts the chunk's keys and merges them into the n smallest
+    so far (`jaxdc.geometry.smallest`): compile time does not grow with the window, each step is dense
+    elementwise passes over coordinate planes, and only n keys per pixel are ever held (the faster layout
+    and loop on CPU; measurements in benchmarks/README.md).
     """
+    n = 1 << max(0, (k - 1).bit_length())
+    chunks = -(-len(offsets) // n)
+    missing = chunks * n - len(offsets)  # padded with the query itself, never admissible
+    offsets = np.concatenate([offsets, np.zeros((missing, 2), np.int32)]).reshape(chunks, n, 2)
+    slots = np.concatenate([slots, np.full(missing, -1)]).astype(np.int32).reshape(chunks, n)
     planes = jnp.concatenate([jnp.moveaxis(points, -1, 0), jnp.moveaxis(is_valid.astype(points.dtype), -1, 0)])
     padded = jnp.pad(planes, ((0, 0), (0, 0), (pad, pad), (pad, pad)))
+    slot_mask = (1 << slot_bits(candidates)) - 1
+    zero = jnp.zeros((), jnp.int32)  # all start indices int32, also under jax_enable_x64
 
-    def one_offset(_, offset):
-        zero = jnp.zeros((), jnp.int32)  # all start indices int32, also under jax_enable_x64
+    def key(offset, slot):
         shifted = lax.dynamic_slice(padded, (zero, zero, pad + offset[0], pad + offset[1]), planes.shape)
         diff = shifted[:3] - planes[:3]
         # Written out rather than a reduce over the coordinate axis, which XLA's CPU backend runs far slower
         # (benchmarks/README.md).
-        d2 = diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2]
-        return None, (d2, shifted[3] > 0)
+        d2 = (diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2]).astype(jnp.float32)
+        bits = jnp.where((shifted[3] > 0) & (planes[3] > 0), lax.bitcast_convert_type(d2, jnp.int32), _INF_BITS)
+        return jnp.where(slot >= 0, (bits & ~slot_mask) | slot, _MISSING)
 
-    _, (d2, admissible) = lax.scan(one_offset, None, jnp.asarray(offsets))
-    return jnp.moveaxis(d2, 0, -1), jnp.moveaxis(admissible, 0, -1) & is_valid
+    def one_chunk(nearest, chunk):
+        chunk_offsets, chunk_slots = chunk
+        keys = jnp.stack([key(chunk_offsets[j], chunk_slots[j]) for j in range(n)])
+        return merge_smallest(nearest, sort_keys(keys)), None
+
+    start = jnp.full((n,) + planes.shape[1:], _MISSING, jnp.int32)
+    nearest, _ = lax.scan(one_chunk, start, (jnp.asarray(offsets), jnp.asarray(slots)))
+    return jnp.moveaxis(nearest[:k], 0, -1)
+
+
+def _window_neighbours(points: jnp.ndarray, key: jnp.ndarray, offsets: np.ndarray) -> Neighbours:
+    """Neighbours of the chosen keys (N, H, W, k) of the candidates `offsets` (all M, by slot): flat pixel
+    indices and the exact 3-D distances to the points (N, H, W, 3)."""
+    valid = key < _INF_BITS
+    slot = jnp.where(valid, key & ((1 << slot_bits(len(offsets))) - 1), 0)
+    _, height, width, _ = points.shape
+    query = jnp.arange(height * width, dtype=jnp.int32).reshape(1, height, width, 1)
+    flat_offsets = jnp.asarray(offsets[:, 0] * width + offsets[:, 1], dtype=jnp.int32)
+    index = jnp.where(valid, query + flat_offsets[slot], query)
+    d2 = jnp.sum((gather_neighbours(points, index) - points[..., None, :]) ** 2, axis=-1)
+    return Neighbours(index, _distance(d2, valid), valid)
 
 
 def topk_neighbours_3d(
@@ -117,7 +154,9 @@ def topk_neighbours_3d(
         (static, 0 <= fixed <= k; 0 = all k by 3-D distance).
     Returns:
       Neighbours with index/distance/valid of shape (N, H, W, k), sorted by increasing distance (within the
-      fixed slots and within the others).
+      fixed slots and within the others); squared distances within a relative 2^-(23 - slot_bits(M)) (1.5e-5
+      for M = 80 candidates) count as equal and resolve towards the image-nearer candidate. distance is the
+      exact float distance to the chosen point.
     """
     if points.ndim != 4 or points.shape[-1] != 3:
         raise InputDataError("topk_neighbours_3d points", f"expected (N, H, W, 3), got {points.shape}")
@@ -127,14 +166,12 @@ def topk_neighbours_3d(
     _check_k(k, len(offsets))
     if not 0 <= fixed <= k:
         raise InputDataError("neighbour search", f"fixed = {fixed} slots must lie in 0 .. k = {k}")
-    d2, admissible = _window_sq_distances(points, valid > 0, offsets, radius * dilation)
-    width = points.shape[2]
-    if fixed == 0:
-        return _window_select(d2, admissible, k, offsets, width)
-    parts = [_window_select(d2[..., :fixed], admissible[..., :fixed], fixed, offsets[:fixed], width)]
-    if k > fixed:
-        parts.append(_window_select(d2[..., fixed:], admissible[..., fixed:], k - fixed, offsets[fixed:], width))
-    return Neighbours(*(jnp.concatenate(fields, axis=-1) for fields in zip(*parts)))
+    # (slots, how many of them to keep): all k from all candidates, or the fixed ones and k - fixed of the rest.
+    slots = np.arange(len(offsets))
+    groups = [(slots, k)] if fixed == 0 else [(slots[:fixed], fixed), (slots[fixed:], k - fixed)]
+    keys = [_nearest_window_keys(points, valid > 0, offsets[group], group, radius * dilation, size, len(offsets))
+            for group, size in groups if size > 0]
+    return _window_neighbours(points, jnp.concatenate(keys, axis=-1), offsets)
 
 
 @functools.lru_cache(maxsize=32)
@@ -145,12 +182,14 @@ def _grid_neighbours(height: int, width: int, k: int, radius: int, dilation: int
     v = np.arange(height)[:, None, None] + offsets[:, 0]
     u = np.arange(width)[None, :, None] + offsets[:, 1]
     inside = (v >= 0) & (v < height) & (u >= 0) & (u < width)  # (H, W, M)
-    d2 = np.broadcast_to((offsets**2).sum(axis=-1).astype(np.float32), inside.shape)
-    # Evaluated now even when called under jit (the result is a constant of the traced program); one
-    # compiled call is much faster than op-by-op dispatch.
-    with jax.ensure_compile_time_eval():
-        select = jax.jit(lambda d, a: _window_select(d, a, k, offsets, width))
-        return tuple(np.asarray(x) for x in select(d2[None], inside[None]))
+    d2 = np.where(inside, (offsets**2).sum(axis=-1).astype(np.float32), np.inf)
+    slot = np.argsort(d2, axis=-1, kind="stable")[..., :k]  # stable: ties in window_offsets order
+    nearest = np.take_along_axis(d2, slot, axis=-1)
+    valid = np.isfinite(nearest)
+    query = np.arange(height * width, dtype=np.int32).reshape(height, width, 1)
+    index = np.where(valid, query + (offsets[:, 0] * width + offsets[:, 1])[slot], query).astype(np.int32)
+    distance = np.where(valid, np.sqrt(np.where(valid, nearest, 0.0)), 0.0).astype(np.float32)
+    return index[None], distance[None], valid[None]
 
 
 def topk_neighbours_2d(height: int, width: int, k: int, radius: int, dilation: int = 1) -> Neighbours:

@@ -119,7 +119,9 @@ def near_tie_pixels(scene: dict, k: int, radius: int, dilation: int = 1, rel: fl
     """(N, H, W) bool: the k-th and (k+1)-th nearest candidates' distances differ by < rel (relative).
 
     At such a pixel float32 rounding (which differs between XLA's and torch's kernels) may pick either
-    candidate, so the neighbour sets of two correct implementations can differ there ("ties aside").
+    candidate, and the JAX search counts squared distances within 2^-16 relative (80 candidates; 8e-6
+    relative in distance, below rel) as equal, so the neighbour sets of two correct implementations can
+    differ there ("ties aside").
     """
     if k + 1 > (2 * radius + 1) ** 2 - 1:
         return np.zeros(scene["depth"].shape[:3], bool)

@@ -1,4 +1,5 @@
-"""Neighbour search: window mode vs scipy cKDTree on smooth scenes, exact mode vs cKDTree, 2-D mode, gathering."""
+"""Neighbour search: window mode vs scipy cKDTree on smooth scenes and vs brute force, its keys' resolution, exact
+mode vs cKDTree, 2-D mode, gathering."""
 
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ from jaxdc.geometry import (
     topk_neighbours_exact,
     window_offsets,
 )
+from jaxdc.geometry.neighbours import slot_bits
 from jaxdc.model.config import ModelConfig
 
 _window = jax.jit(topk_neighbours_3d, static_argnames=("k", "radius", "dilation", "fixed"))
@@ -217,3 +219,67 @@ def test_neighbours_compile_once(assert_compiles_once):
     assert_compiles_once(lambda p, v: topk_neighbours_3d(p, v, 5, 2), *args)
     assert_compiles_once(lambda p, v: topk_neighbours_exact(p.reshape(1, -1, 3), v.reshape(1, -1), 5), *args)
     assert_compiles_once(lambda p, v: gather_neighbours(p, topk_neighbours_2d(6, 7, 5, 2).index), *args)
+
+
+def _brute_window(points: np.ndarray, valid: np.ndarray, k: int, radius: int, dilation: int) -> tuple:
+    """Numpy reference of the window search: (index sets (N, H, W, k) with -1 for unfilled slots, near_tie bool
+    (N, H, W)): the k smallest float32 squared distances per pixel, near_tie where the k-th and (k+1)-th differ
+    by less than 2^-15 relative (there either candidate is a correct answer under the keys' resolution)."""
+    n, h, w, _ = points.shape
+    offsets = window_offsets(radius, dilation)
+    index = np.full((n, h, w, k), -1)
+    near_tie = np.zeros((n, h, w), bool)
+    for b, v, u in np.ndindex(n, h, w):
+        if not valid[b, v, u]:
+            continue
+        found = []
+        for dv, du in offsets:
+            a, c = v + dv, u + du
+            if 0 <= a < h and 0 <= c < w and valid[b, a, c]:
+                diff = (points[b, a, c] - points[b, v, u]).astype(np.float32)
+                found.append((np.float32(diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2]), a * w + c))
+        found.sort(key=lambda item: item[0])
+        index[b, v, u, :min(k, len(found))] = [i for _, i in found[:k]]
+        if len(found) > k:
+            near_tie[b, v, u] = found[k][0] - found[k - 1][0] < 2.0**-15 * found[k - 1][0]
+    return np.sort(index, axis=-1), near_tie
+
+
+@pytest.mark.parametrize("k, radius, dilation", [(1, 1, 1), (8, 1, 1), (3, 2, 1), (12, 2, 2), (8, 4, 1)])
+def test_window_equals_brute_force(k, radius, dilation):
+    # Every k (one slot, all candidates, a chunk of 16 for 24 candidates), with holes and dilation.
+    rng = np.random.default_rng(k + radius)
+    points = rng.normal(size=(2, 9, 11, 3)).astype(np.float32)
+    valid = rng.uniform(size=(2, 9, 11)) > 0.2
+    nb = _window(jnp.asarray(points), jnp.asarray(valid[..., None]), k=k, radius=radius, dilation=dilation)
+    got = np.sort(np.where(nb.valid, nb.index, -1), axis=-1)
+    expected, near_tie = _brute_window(points, valid, k, radius, dilation)
+    assert near_tie.mean() < 0.01
+    np.testing.assert_array_equal(got[~near_tie], expected[~near_tie])
+    distance, found = np.asarray(nb.distance), np.asarray(nb.valid)
+    both = found[..., 1:] & found[..., :-1]  # sorted, up to the keys' resolution
+    assert (np.diff(distance, axis=-1)[both] >= -2.0**-15 * distance[..., 1:][both]).all()
+
+
+def test_keys_order_by_distance_beyond_their_resolution_and_by_slot_within():
+    # k = 1 at the centre of a 3x3 grid, every point on the z axis, the query at the origin: pixel (0, 1) (slot 0,
+    # the first image-nearest candidate) at z_first, pixel (1, 2) (a later slot) at z_other, the rest farther.
+    bits = slot_bits(8)
+
+    def cell(z: float) -> int:  # the part of the squared distance that the keys keep
+        return int(np.array(np.float32(z) * np.float32(z)).view(np.int32)) >> bits
+
+    def chosen(z_first: float, z_other: float) -> tuple[int, int]:
+        points = np.zeros((1, 3, 3, 3), np.float32)
+        points[0, :, :, 2] = 2.0
+        points[0, 1, 1, 2], points[0, 0, 1, 2], points[0, 1, 2, 2] = 0.0, z_first, z_other
+        nb = topk_neighbours_3d(jnp.asarray(points), jnp.ones((1, 3, 3, 1), bool), k=1, radius=1)
+        return divmod(int(nb.index[0, 1, 1, 0]), 3)
+
+    assert tuple(window_offsets(1)[0]) == (-1, 0)  # slot 0 is pixel (0, 1) seen from (1, 1)
+    ulp = float(np.spacing(np.float32(1.25)))
+    z, within, beyond = 1.25 + 2 * ulp, 1.25 + ulp, 1.25 - ulp  # float32 neighbours of 1.25
+    assert cell(within) == cell(z) and cell(beyond) < cell(z)  # the setup: within and beyond the resolution
+    assert chosen(z, 1.2) == (1, 2) and chosen(z, beyond) == (1, 2)  # nearer: chosen, even by 3 float32 steps
+    assert chosen(within, z) == (0, 1)  # control: slot 0 nearer and first
+    assert chosen(z, within) == (0, 1)  # nearer within the resolution: a tie, resolved towards slot 0
