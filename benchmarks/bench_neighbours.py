@@ -30,12 +30,11 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import lax
 from scipy.spatial import cKDTree
 
 from jaxdc.bench import measure, report
 from jaxdc.data.synth import render_sequence
-from jax import lax
-
 from jaxdc.geometry import backproject, topk_neighbours_3d, window_offsets
 from jaxdc.model.config import ModelConfig
 
@@ -176,7 +175,8 @@ def main(argv: list[str] | None = None) -> int:
             first = scenes[0][0]
             per_call, top_k_per_call = _time_alternated([lambda: compiled(first, valid), lambda: baseline(first, valid)],
                                                         args.repeats)
-            ours = np.where(np.asarray(compiled(first, valid)[1]), np.asarray(compiled(first, valid)[0]), -1)
+            index, found = compiled(first, valid)
+            ours = np.where(np.asarray(found), np.asarray(index), -1)
             same = (np.sort(ours, -1) == np.sort(np.asarray(baseline(first, valid)), -1)).all(-1).mean()
             scores = []
             for points, cloud, queries, kth in scenes:
