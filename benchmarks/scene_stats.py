@@ -33,8 +33,6 @@ import tempfile
 import time
 
 import cv2
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from jaxdc.bench.measure import machine_info
@@ -44,7 +42,7 @@ from jaxdc.data.sparse import sample_uniform
 from jaxdc.data.synth import STYLES, render_dataset, render_sequence, scene_seed
 from jaxdc.eval.baselines import linear_fill
 from jaxdc.eval.metrics import EdgeBand, depth_edge_band
-from jaxdc.geometry.sampling import inverse_warp
+from jaxdc.eval.photometric_contrast import photometric_contrast
 
 SEED = 0
 FRAMES = 4
@@ -55,24 +53,6 @@ DEPTH_BINS = (0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, np.inf)
 # protocols keep (depth capped at 10 m). No published depth histogram, edge fraction or SIFT count of NYU is
 # quoted here: none was found whose source could be named.
 NYU_DEPTH_RANGE = "about 0.5-10 (the Kinect's working range; NYU protocols cap depth at 10 m)"
-
-
-_inverse_warp = jax.jit(inverse_warp)  # one compilation per image size, not one per operation
-
-
-def photometric_contrast(rgb_i: np.ndarray, rgb_j: np.ndarray, depths: list[np.ndarray], K: np.ndarray,
-                         T_ij: np.ndarray) -> list[tuple[float, int]]:
-    """For each depth map (H,W) metres of view i: (sum of |I_i - warp(I_j)| over the pixels valid in every
-    warp and the 3 channels, on 0-255; number of such pixels). rgb (H,W,3) in [0,1], K (3,3), T_ij (4,4)."""
-    warps = [_inverse_warp(jnp.asarray(rgb_j[None], jnp.float32), jnp.asarray(depth[None, ..., None], jnp.float32),
-                          jnp.asarray(K[None], jnp.float32), jnp.asarray(T_ij[None], jnp.float32))
-             for depth in depths]
-    valid = np.all([np.asarray(v)[0, ..., 0] > 0 for _, v in warps], axis=0)
-    out = []
-    for warped, _ in warps:
-        error = np.abs(np.asarray(warped)[0] - rgb_i) * 255.0
-        out.append((float(error[valid].sum()), int(valid.sum())))
-    return out
 
 
 def style_statistics(style: str, height: int, width: int, scenes: int, frames: int) -> dict:

@@ -29,7 +29,8 @@ _PNG_END = b"IEND\xaeB`\x82"  # the IEND chunk type and its CRC: the last 8 byte
 _JPEG_START, _JPEG_END = b"\xff\xd8", b"\xff\xd9"
 
 
-def _read_bytes(path: str | os.PathLike) -> bytes:
+def read_bytes(path: str | os.PathLike) -> bytes:
+    """The whole file; InputDataError if it is missing or empty."""
     if not os.path.isfile(path):
         raise InputDataError(path, "file not found")
     with open(path, "rb") as f:
@@ -41,7 +42,7 @@ def _read_bytes(path: str | os.PathLike) -> bytes:
 
 def _decode_image(path: str | os.PathLike) -> np.ndarray:
     """Decodes a PNG or JPEG at its stored bit depth and channel count (cv2 order: BGR)."""
-    data = _read_bytes(path)
+    data = read_bytes(path)
     # A truncated PNG/JPEG may still decode to a partly grey image, so check the end markers first.
     if data.startswith(_PNG_SIGNATURE):
         if not data.endswith(_PNG_END):

@@ -1,0 +1,213 @@
+"""Real RGB-D frames from rectified stereo with ground-truth disparity: the Middlebury 2014 layout, and the one
+scene of it that scikit-image ships.
+
+Two layouts of one scene folder are read:
+- Middlebury 2014 (as its site ships a scene): `im0.png` (left), `im1.png` (right), `disp0.pfm` (the left
+  view's disparity, inf = no ground truth) and `calib.txt` ("cam0=[f 0 cx; 0 f cy; 0 0 1]", "doffs=",
+  "baseline=" in mm, "width=", "height=", one per line).
+- scikit-image's copy of "Motorcycle" (`skimage/data/`): `motorcycle_left.png`, `motorcycle_right.png`,
+  `motorcycle_disp.npz` (inf or NaN = none), 4x downsampled, with the calibration its `stereo_motorcycle`
+  documents (`SKIMAGE_MOTORCYCLE`).
+
+Geometry: the views are rectified; the right camera sits `baseline` metres along the left camera's +x with the
+same f and cy, its principal point `doffs` pixels further right (cx1 = cx0 + doffs). A left pixel at disparity
+d (= x_left - x_right) has depth Z = f * baseline / (d + doffs). `right_in_left_camera` resamples the right
+image by doffs so that it shares the left K; then the relative pose left -> right is a translation by
+-baseline in x, which `jaxdc.geometry.sampling.inverse_warp` takes with that K.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+
+import cv2
+import numpy as np
+
+from jaxdc.data import io
+from jaxdc.errors import InputDataError
+
+
+@dataclasses.dataclass(frozen=True)
+class StereoCalibration:
+    """A rectified pair's calibration, in pixels of the stored images and metres."""
+
+    focal_px: float  # f of both cameras
+    cx_px: float  # the left camera's principal point
+    cy_px: float
+    doffs_px: float  # cx of the right camera minus cx of the left
+    baseline_m: float  # the right camera's offset along the left camera's +x
+
+    def K(self) -> np.ndarray:
+        """(3,3) intrinsics of the left view."""
+        return np.array([[self.focal_px, 0.0, self.cx_px], [0.0, self.focal_px, self.cy_px], [0.0, 0.0, 1.0]])
+
+
+@dataclasses.dataclass(frozen=True)
+class StereoFrame:
+    """One scene: the left view's colour and true depth, the right view's colour, the calibration."""
+
+    left: np.ndarray  # (H,W,3) float64 RGB in [0,1]
+    right: np.ndarray  # (H,W,3) float64 RGB in [0,1]
+    depth: np.ndarray  # (H,W) metres of the left view, 0 = no ground truth
+    calibration: StereoCalibration
+
+
+# scikit-image's calibration of its downsampled Motorcycle files (Middlebury 2014 calib.txt / 4).
+SKIMAGE_MOTORCYCLE = StereoCalibration(focal_px=994.978, cx_px=311.193, cy_px=254.877, doffs_px=31.086,
+                                       baseline_m=0.193001)
+SKIMAGE_SHAPE = (500, 741)
+SKIMAGE_FILES = ("motorcycle_left.png", "motorcycle_right.png", "motorcycle_disp.npz")
+MIDDLEBURY_FILES = ("im0.png", "im1.png", "disp0.pfm", "calib.txt")
+
+
+def disparity_to_depth(disparity: np.ndarray, calibration: StereoCalibration, source: str = "disparity"
+                       ) -> np.ndarray:
+    """(H,W) disparity in pixels -> depth in metres, 0 where the disparity is inf or NaN (no ground truth)."""
+    disparity = np.asarray(disparity, np.float64)
+    known = np.isfinite(disparity)
+    if np.any(disparity[known] + calibration.doffs_px <= 0):
+        raise InputDataError(source, f"disparity + doffs ({calibration.doffs_px} px) must be positive where the "
+                                     f"disparity is finite; the smallest is {float(np.min(disparity[known])):.3f} px")
+    shift = np.where(known, disparity + calibration.doffs_px, 1.0)
+    return np.where(known, calibration.baseline_m * calibration.focal_px / shift, 0.0)
+
+
+def read_pfm(path: str | os.PathLike) -> np.ndarray:
+    """A one-channel PFM image ("Pf" header) as (H,W) float32, top row first (PFM stores bottom row first)."""
+    data = io.read_bytes(path)
+    header = re.match(rb"Pf\s+(\d+)\s+(\d+)\s+(-?[\d.eE+-]+)\s", data)
+    if header is None:
+        raise InputDataError(path, "not a one-channel PFM file (expected the header 'Pf', width, height, scale)")
+    width, height, scale = int(header.group(1)), int(header.group(2)), float(header.group(3))
+    body = data[header.end():]
+    if len(body) != 4 * width * height or scale == 0:
+        raise InputDataError(path, f"{len(body)} bytes of pixels for {width}x{height} float32 values "
+                                   f"({4 * width * height} expected), scale {scale}")
+    values = np.frombuffer(body, "<f4" if scale < 0 else ">f4").reshape(height, width)
+    return np.flipud(values).astype(np.float32)
+
+
+def read_calibration(path: str | os.PathLike) -> tuple[StereoCalibration, tuple[int, int]]:
+    """(calibration, (height, width)) from a Middlebury 2014 calib.txt."""
+    if not os.path.isfile(path):
+        raise InputDataError(path, "file not found")
+    fields = {}
+    with open(path) as f:
+        for line in f:
+            if "=" in line:
+                key, value = line.split("=", 1)
+                fields[key.strip()] = value.strip()
+    missing = [k for k in ("cam0", "cam1", "doffs", "baseline", "width", "height") if k not in fields]
+    if missing:
+        raise InputDataError(path, f"missing {', '.join(missing)} (a Middlebury 2014 calib.txt has them)")
+    try:
+        cams = [np.array([float(v) for v in re.split(r"[\s;]+", fields[c].strip("[] "))]).reshape(3, 3)
+                for c in ("cam0", "cam1")]
+        doffs, baseline_mm = float(fields["doffs"]), float(fields["baseline"])
+        shape = (int(fields["height"]), int(fields["width"]))
+    except ValueError as error:
+        raise InputDataError(path, f"unreadable calibration ({error})") from None
+    K0 = io.check_intrinsics(cams[0], f"{path}: cam0")
+    if abs(cams[1][0, 2] - K0[0, 2] - doffs) > 1e-3 or abs(cams[1][0, 0] - K0[0, 0]) > 1e-6:
+        raise InputDataError(path, "cam1 must be cam0 with its cx moved by doffs (a rectified pair)")
+    if baseline_mm <= 0:
+        raise InputDataError(path, f"baseline must be positive, got {baseline_mm}")
+    return StereoCalibration(float(K0[0, 0]), float(K0[0, 2]), float(K0[1, 2]), doffs, baseline_mm / 1000.0), shape
+
+
+def _colour(path: str, shape: tuple[int, int]) -> np.ndarray:
+    rgb = io.read_rgb(path).astype(np.float64)
+    if rgb.shape[:2] != shape:
+        raise InputDataError(path, f"expected a {shape[0]}x{shape[1]} colour image, got shape {rgb.shape[:2]}")
+    return rgb
+
+
+def _frame(folder: str, names: tuple[str, str, str], disparity: np.ndarray, calibration: StereoCalibration,
+           shape: tuple[int, int]) -> StereoFrame:
+    disparity_path = os.path.join(folder, names[2])
+    if disparity.shape != shape:
+        raise InputDataError(disparity_path, f"expected a {shape} disparity, got shape {disparity.shape}")
+    left, right = (_colour(os.path.join(folder, name), shape) for name in names[:2])
+    return StereoFrame(left, right, disparity_to_depth(disparity, calibration, disparity_path), calibration)
+
+
+def load_skimage_motorcycle(folder: str | os.PathLike) -> StereoFrame:
+    """scikit-image's Motorcycle files in `folder` (its `skimage/data/`, or a copy)."""
+    folder = os.fspath(folder)
+    path = os.path.join(folder, SKIMAGE_FILES[2])
+    if not os.path.isfile(path):
+        raise InputDataError(path, "file not found (scikit-image's Motorcycle frame)")
+    try:
+        with np.load(path) as stored:
+            disparity = stored[stored.files[0]]
+    except (OSError, ValueError, IndexError) as error:
+        raise InputDataError(path, f"not a disparity .npz ({error})") from None
+    return _frame(folder, SKIMAGE_FILES, disparity, SKIMAGE_MOTORCYCLE, SKIMAGE_SHAPE)
+
+
+def load_middlebury_scene(folder: str | os.PathLike) -> StereoFrame:
+    """One scene folder of the Middlebury 2014 layout (module docstring)."""
+    folder = os.fspath(folder)
+    calibration, shape = read_calibration(os.path.join(folder, MIDDLEBURY_FILES[3]))
+    disparity = read_pfm(os.path.join(folder, MIDDLEBURY_FILES[2]))
+    return _frame(folder, MIDDLEBURY_FILES[:3], disparity, calibration, shape)
+
+
+def load_stereo_frame(folder: str | os.PathLike) -> StereoFrame:
+    """A Middlebury 2014 scene folder if it has calib.txt, else scikit-image's Motorcycle files."""
+    if os.path.isfile(os.path.join(folder, MIDDLEBURY_FILES[3])):
+        return load_middlebury_scene(folder)
+    return load_skimage_motorcycle(folder)
+
+
+def right_in_left_camera(frame: StereoFrame) -> np.ndarray:
+    """The right image resampled (bilinear) by doffs pixels in x, so that it shares the left view's K.
+
+    The last ceil(doffs) columns have no source and are 0: crop them away (`frame_at_size`'s right_margin).
+    """
+    h, w = frame.right.shape[:2]
+    shift = np.float32([[1, 0, frame.calibration.doffs_px], [0, 1, 0]])
+    return cv2.warpAffine(frame.right, shift, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                          borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+
+def crop_window(shape: tuple[int, int], height: int, width: int, right_margin: int = 0
+                ) -> tuple[int, int, int, int]:
+    """(y0, x0, crop_h, crop_w): the largest window of aspect width/height about the centre of `shape`, moved
+    left where needed to leave `right_margin` columns on its right."""
+    h, w = shape
+    usable = w - right_margin
+    if usable * height > h * width:
+        crop_h, crop_w = h, int(round(h * width / height))
+    else:
+        crop_h, crop_w = int(round(usable * height / width)), usable
+    return (h - crop_h) // 2, min((w - crop_w) // 2, usable - crop_w), crop_h, crop_w
+
+
+def frame_at_size(images: list[np.ndarray], depth: np.ndarray, K: np.ndarray, height: int, width: int,
+                  right_margin: int = 0) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+    """Images (h,w,3), depth (h,w) metres and K cropped to `crop_window` and resized to (height, width).
+
+    Colour is area-averaged; depth takes the source pixel nearest each output pixel's centre (a sensor samples,
+    it does not average across an edge); K (pixel centres at integer coordinates) follows both. right_margin:
+    columns the crop must leave on the right (`right_in_left_camera`'s blank ones: ceil(doffs)).
+    """
+    y0, x0, crop_h, crop_w = crop_window(depth.shape, height, width, right_margin)
+    scale_y, scale_x = height / crop_h, width / crop_w
+    resized = [cv2.resize(image[y0:y0 + crop_h, x0:x0 + crop_w], (width, height), interpolation=cv2.INTER_AREA)
+               for image in images]
+    rows = y0 + np.floor((np.arange(height) + 0.5) / scale_y).astype(int)
+    cols = x0 + np.floor((np.arange(width) + 0.5) / scale_x).astype(int)
+    K_new = np.array(K, np.float64)
+    K_new[0] = [K[0, 0] * scale_x, 0.0, (K[0, 2] - x0 + 0.5) * scale_x - 0.5]
+    K_new[1] = [0.0, K[1, 1] * scale_y, (K[1, 2] - y0 + 0.5) * scale_y - 0.5]
+    return resized, depth[np.ix_(rows, cols)], K_new
+
+
+def left_to_right(calibration: StereoCalibration) -> np.ndarray:
+    """(4,4) transform of left-camera points into the right camera (for `right_in_left_camera`'s image)."""
+    T = np.eye(4)
+    T[0, 3] = -calibration.baseline_m
+    return T
