@@ -17,7 +17,8 @@ beside them) with protocol `nyu` (metres). The metrics are means over the DRAWS 
 sparse patterns, not several scenes. The scene is close (depths 2.1-4.8 m) and its camera narrower than NYU's
 (37 degrees across the 4:3 crop, against 63 for NYU's 640-px camera at f = 519 px).
 Beside that, the frame's statistics at each size (`frame_statistics`: what benchmarks/scene_stats.py reports for
-the synthetic styles), with the photometric contrast measured on the stereo pair.
+the synthetic styles), with the photometric contrast measured on the stereo pair, and the pose stage on the pair,
+whose relative pose is known (`pose_check`).
 --quick: one size of 24x32, two draws (to check that the script runs; its numbers mean nothing).
 
 Writes real_frame.json, real_frame.md and (with matplotlib) real_frame.png in --out; the figure has one row for
@@ -45,6 +46,8 @@ from jaxdc.errors import InputDataError
 from jaxdc.eval.baselines import linear_fill
 from jaxdc.eval.metrics import EdgeBand, depth_edge_band
 from jaxdc.eval.photometric_contrast import photometric_contrast
+from jaxdc.poses.config import PoseConfig
+from jaxdc.poses.estimate import estimate_relative_pose, pose_error
 from jaxdc.pretrained import SHIPPED_MODELS
 
 SIZES = ((96, 128), (228, 304))  # the shipped models' training size; NYU's evaluation size
@@ -88,6 +91,25 @@ def frame_statistics(left: np.ndarray, right: np.ndarray, depth: np.ndarray, K: 
             "photometric_pixels": count}
 
 
+def pose_check(left: np.ndarray, right: np.ndarray, depth: np.ndarray, K: np.ndarray, T: np.ndarray,
+               draws: int) -> dict:
+    """The pose stage (`jaxdc.poses.estimate`, default PoseConfig) on the stereo pair, whose true relative pose T
+    is known, from each of `draws` uniform draws of SPARSE_POINTS points of the left depth: how many pairs it
+    accepts, and the accepted ones' rotation (degrees) and translation (metres) errors."""
+    errors, statuses = [], []
+    for draw in range(draws):
+        sparse = sample_uniform(depth, SPARSE_POINTS, np.random.default_rng(draw))
+        estimate = estimate_relative_pose(left, right, sparse, K, PoseConfig())
+        statuses.append(estimate.qc.get("status"))
+        if estimate.valid:
+            errors.append(pose_error(estimate.T_ij, T))
+    rotation, translation = (np.array(e) for e in zip(*errors)) if errors else (np.array([np.nan]),) * 2
+    return {"pairs": draws, "valid": len(errors), "statuses": statuses, "baseline_m": float(-T[0, 3]),
+            "rotation_error_deg_median": float(np.median(rotation)), "rotation_error_deg_max": float(np.max(rotation)),
+            "translation_error_m_median": float(np.median(translation)),
+            "translation_error_m_max": float(np.max(translation))}
+
+
 def evaluate_size(networks, frame, height: int, width: int, draws: int, folder: str) -> dict:
     """Writes the frame at (height, width) as `draws` copies in `folder`, evaluates every method on them and
     measures the frame's statistics at that size."""
@@ -99,8 +121,9 @@ def evaluate_size(networks, frame, height: int, width: int, draws: int, folder: 
     write_sequence(folder, [left] * draws, [depth] * draws, None, K)
     record = evaluate_networks(networks, folder, protocol=PROTOCOL, sparsity=(SPARSE_POINTS,), split="test",
                                dataset="tum", ablation=False)
-    return {"height": height, "width": width, "K": K.tolist(),
-            "statistics": frame_statistics(left, right, depth, K, left_to_right(frame.calibration)),
+    T = left_to_right(frame.calibration)
+    return {"height": height, "width": width, "K": K.tolist(), "statistics": frame_statistics(left, right, depth, K, T),
+            "poses": pose_check(left, right, depth, K, T, draws),
             "results": [{"method": r["method"], "kind": r["kind"], "checkpoint": r["checkpoint"],
                          "num_images": r["num_images"], "metrics": r["metrics"]} for r in record["results"]]}
 
@@ -133,8 +156,16 @@ def statistics_markdown(sizes: list[dict]) -> str:
              lambda s: f"{s['photometric_true_depth']:.2f}"),
             (f"the same, linear interpolation of {SPARSE_POINTS} points [0-255]",
              lambda s: f"{s['photometric_linear_depth']:.2f}")]
+    poses = [z["poses"] for z in sizes]
+    def errors(p, key, scale, digits):
+        return "-" if not p["valid"] else f"{scale * p[key + '_median']:.{digits}f} / {scale * p[key + '_max']:.{digits}f}"
+    pose_rows = [("pose stage on the pair: pairs accepted", lambda p: f"{p['valid']} of {p['pairs']}"),
+                 ("rotation error, median / max [deg]", lambda p: errors(p, "rotation_error_deg", 1, 3)),
+                 ("translation error, median / max [cm]", lambda p: errors(p, "translation_error_m", 100, 2))]
     lines = ["| statistic | " + " | ".join(head) + " |", "| --- |" + " ---: |" * len(head)]
-    return "\n".join(lines + [f"| {label} | " + " | ".join(cell(s) for s in stats) + " |" for label, cell in rows])
+    lines += [f"| {label} | " + " | ".join(cell(s) for s in stats) + " |" for label, cell in rows]
+    lines += [f"| {label} | " + " | ".join(cell(p) for p in poses) + " |" for label, cell in pose_rows]
+    return "\n".join(lines)
 
 
 def report_markdown(report: dict) -> str:
@@ -146,7 +177,10 @@ def report_markdown(report: dict) -> str:
             "sparse points. Machine: " + f"{report['machine']['cpu']}, jax {report['machine']['jax']}, scikit-image "
             f"{report['machine']['skimage']}.", "", "## The frame", "", statistics_markdown(report["sizes"]), "",
             "The photometric contrast warps the right view (resampled to the left camera's K) into the left with "
-            "the true stereo baseline, over the left pixels with ground truth that land inside the right view.",
+            "the true stereo baseline, over the left pixels with ground truth that land inside the right view. "
+            "The pose stage estimates the pair's relative pose (true: a translation of "
+            f"{100 * report['sizes'][0]['poses']['baseline_m']:.1f} cm in x, no rotation) once per draw of the "
+            "sparse points, with the default pose settings.",
             "", "## Completion from sparse points", ""]
     return "\n".join(head + [size_markdown(size) + "\n" for size in report["sizes"]]).rstrip()
 

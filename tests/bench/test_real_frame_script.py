@@ -48,6 +48,9 @@ def test_quick_run_reports_every_method_against_linear_interpolation(script, tmp
     stats = size["statistics"]
     assert 0.95 < stats["valid_fraction"] < 1 and 2.0 < stats["depth_percentiles_m"]["50"] < 4.0
     assert stats["photometric_pixels"] > 0 and stats["photometric_true_depth"] >= 0
+    poses = size["poses"]
+    assert poses["pairs"] == 2 and 0 <= poses["valid"] <= 2 and len(poses["statuses"]) == 2
+    assert poses["baseline_m"] == pytest.approx(middlebury.SKIMAGE_MOTORCYCLE.baseline_m)
     markdown = (out / "real_frame.md").read_text()
     assert "| Linear interpolation |" in markdown and "MAE / linear" in markdown and "SIFT keypoints" in markdown
     assert report["figure"] is None or (out / report["figure"]).is_file()
