@@ -29,7 +29,6 @@ size and the first draw.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import os
 import sys
 import tempfile
@@ -39,11 +38,12 @@ import numpy as np
 
 from jaxdc.bench.measure import machine_info
 from jaxdc.bench.report import save_results
-from jaxdc.data.middlebury import frame_at_size, left_to_right, load_stereo_frame, right_in_left_camera
+from jaxdc.data.middlebury import (frame_at_size, left_to_right, load_stereo_frame, right_in_left_camera,
+                                   skimage_data_folder)
 from jaxdc.data.sparse import sample_uniform
 from jaxdc.data.tum import TumDataset, write_sequence
 from jaxdc.errors import InputDataError
-from jaxdc.eval.baselines import linear_fill
+from jaxdc.eval.baselines import BASELINE_LABELS, linear_fill
 from jaxdc.eval.metrics import EdgeBand, depth_edge_band
 from jaxdc.eval.photometric_contrast import photometric_contrast
 from jaxdc.poses.config import PoseConfig
@@ -60,16 +60,7 @@ CHECKPOINTS = (SHIPPED_MODELS["furnished"], SHIPPED_MODELS["rooms"],
                os.path.normpath(os.path.join(_KEPT_MODELS, "long3000.npz")))
 COLUMNS = (("MAE [m]", "mae"), ("RMSE [m]", "rmse"), ("edge MAE [m]", "edge_mae"), ("edge RMSE [m]", "edge_rmse"),
            ("rest MAE [m]", "rest_mae"), ("rest RMSE [m]", "rest_rmse"))
-LINEAR = "Linear interpolation"
-
-
-def skimage_data_folder() -> str:
-    """The `skimage/data/` folder of the installed scikit-image (found without importing it)."""
-    spec = importlib.util.find_spec("skimage")
-    if spec is None or not spec.submodule_search_locations:
-        raise InputDataError("skimage", "scikit-image is not installed: `pip install scikit-image` (its wheel "
-                                        "ships the Motorcycle files), or pass --data DIR")
-    return os.path.join(list(spec.submodule_search_locations)[0], "data")
+LINEAR = BASELINE_LABELS["linear"]
 
 
 def frame_statistics(left: np.ndarray, right: np.ndarray, depth: np.ndarray, K: np.ndarray, T: np.ndarray) -> dict:
@@ -192,7 +183,7 @@ def save_figure(networks, folder: str, path: str) -> str | None:
         import matplotlib  # noqa: F401  (the figure is optional: the report stands without it)
     except ImportError:
         return None
-    from jaxdc.eval.baselines import linear_fill
+    from jaxdc.eval.baselines import BASELINE_LABELS, linear_fill
 
     frame = TumDataset(folder, "test", num_sparse=SPARSE_POINTS).load(0)
     rows = [{"label": LINEAR, "pred": linear_fill(frame["sparse"])}]

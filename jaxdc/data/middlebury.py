@@ -19,6 +19,7 @@ image by doffs so that it shares the left K; then the relative pose left -> righ
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import os
 import re
 
@@ -60,6 +61,15 @@ SKIMAGE_MOTORCYCLE = StereoCalibration(focal_px=994.978, cx_px=311.193, cy_px=25
 SKIMAGE_SHAPE = (500, 741)
 SKIMAGE_FILES = ("motorcycle_left.png", "motorcycle_right.png", "motorcycle_disp.npz")
 MIDDLEBURY_FILES = ("im0.png", "im1.png", "disp0.pfm", "calib.txt")
+
+
+def skimage_data_folder() -> str:
+    """The `skimage/data/` folder of the installed scikit-image (found without importing it)."""
+    spec = importlib.util.find_spec("skimage")
+    if spec is None or not spec.submodule_search_locations:
+        raise InputDataError("skimage", "scikit-image is not installed: `pip install scikit-image` (its wheel "
+                                        "ships the Motorcycle files), or pass the folder of a scene")
+    return os.path.join(list(spec.submodule_search_locations)[0], "data")
 
 
 def disparity_to_depth(disparity: np.ndarray, calibration: StereoCalibration, source: str = "disparity"

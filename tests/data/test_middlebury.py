@@ -185,3 +185,9 @@ def test_bad_files_give_errors_naming_them(tmp_path):
     (scene / "calib.txt").write_text("cam0=[1 0 x]\ncam1=[1]\ndoffs=1\nbaseline=1\nwidth=4\nheight=3\n")
     with pytest.raises(InputDataError, match="calib.txt.*unreadable calibration"):
         middlebury.load_stereo_frame(scene)
+
+
+def test_without_scikit_image_the_error_says_how_to_get_the_frame(monkeypatch):
+    monkeypatch.setattr(middlebury.importlib.util, "find_spec", lambda name: None)
+    with pytest.raises(InputDataError, match="skimage: scikit-image is not installed: `pip install scikit-image`"):
+        middlebury.skimage_data_folder()
