@@ -21,7 +21,8 @@ left view's true depth):
 No ground truth reaches training; the adapted runs are scored on the frame they adapted to (test-time adaptation),
 which the shipped models never saw. The step count is docs/pretrained.md's rooms fine-tuning length (600), fixed
 before any result here; nothing was chosen on this frame.
---quick: 24x32, one draw, 2 steps (to check that the script runs; its numbers mean nothing).
+--quick: 24x32, one draw, 2 steps, the "stereo" arm only and no rooms row (to check that the script runs; its
+numbers mean nothing).
 
 Writes real_frame_adaptation.json and real_frame_adaptation.md in --out; the runs' folders (metrics.jsonl,
 config.json, and checkpoints, which git ignores) are kept under --out/runs/.
@@ -30,6 +31,7 @@ config.json, and checkpoints, which git ignores) are kept under --out/runs/.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import tempfile
@@ -42,7 +44,7 @@ from jaxdc.data.middlebury import frame_at_size, load_stereo_frame, right_in_lef
 from jaxdc.data.tum import TumDataset, write_sequence
 from jaxdc.errors import InputDataError
 from jaxdc.eval.baselines import BASELINE_LABELS
-from jaxdc.pretrained import SHIPPED_MODELS
+from jaxdc.pretrained import SHIPPED_MODELS, shipped_label
 
 SIZE = (96, 128)  # the shipped models' training size
 SPARSE_POINTS = 500  # as benchmarks/real_frame.py
@@ -95,33 +97,36 @@ def adapt(sequence: str, workdir: str, size: tuple[int, int], steps: int, overri
         raise RuntimeError(f"jaxdc train failed in {workdir}")
 
 
-def score(batch: dict, checkpoints: list[str]) -> dict[str, dict]:
-    """{method: metrics} of the baselines and each checkpoint (D0 rows dropped) on one left view."""
+def score(batch: dict, checkpoints: dict[str, str]) -> dict[str, dict]:
+    """{method: metrics} of the baselines and each checkpoint ({row label: path}; D0 rows dropped) on one view."""
     from jaxdc.eval.evaluate import D0_SUFFIX, evaluate_batches
     from jaxdc.eval.metrics import get_protocol
     from jaxdc.workflows.evaluate_checkpoints import load_networks
 
-    scores = evaluate_batches([batch], load_networks(checkpoints), get_protocol(PROTOCOL))
+    networks = [dataclasses.replace(net, label=label)
+                for net, label in zip(load_networks(list(checkpoints.values())), checkpoints)]
+    scores = evaluate_batches([batch], networks, get_protocol(PROTOCOL))
     return {label: acc.mean() for label, acc in scores.items() if not label.endswith(D0_SUFFIX)}
 
 
 def run_draw(view: dict, right: np.ndarray, baseline_m: float, draw: int, steps: int, scratch: str,
-             runs: str) -> dict:
-    """Adapts both arms on the pair of one draw and scores every method on its left view.
+             runs: str, arms: dict[str, list[str]], shipped: list[str]) -> dict:
+    """Adapts each of `arms` on the pair of one draw and scores the baselines, the `shipped` models and the
+    adapted runs on its left view.
 
     view: the left view as the TUM reader serves copy `draw` (rgb, sparse, gt, K); right: the right view in the
     left camera. Returns {"draw", "methods": {method: metrics}}.
     """
     sequence = os.path.join(scratch, f"pair_draw{draw}")
     adaptation_sequence(sequence, view["rgb"], right, view["sparse"][..., 0], view["K"], baseline_m)
-    workdirs = {arm: os.path.join(runs, f"draw{draw}_{arm}") for arm in ARMS}
-    for arm, overrides in ARMS.items():
+    workdirs = {arm: os.path.join(runs, f"draw{draw}_{arm}") for arm in arms}
+    for arm, overrides in arms.items():
         adapt(sequence, workdirs[arm], view["rgb"].shape[:2], steps, overrides)
     batch = {key: np.asarray(view[key])[None] for key in ("rgb", "sparse", "gt", "K")}
     batch["index"] = np.array([draw])
-    methods = score(batch, [SHIPPED_MODELS["furnished"], SHIPPED_MODELS["rooms"], *workdirs.values()])
-    names = {os.path.basename(w): f"furnished, adapted: {arm}" for arm, w in workdirs.items()}
-    return {"draw": draw, "methods": {names.get(label, label): metrics for label, metrics in methods.items()}}
+    checkpoints = {shipped_label(name): SHIPPED_MODELS[name] for name in shipped}
+    checkpoints.update({f"furnished, adapted: {arm}": workdir for arm, workdir in workdirs.items()})
+    return {"draw": draw, "methods": score(batch, checkpoints)}
 
 
 def report_markdown(report: dict) -> str:
@@ -164,6 +169,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 2
     (height, width), draws, steps = ((24, 32), 1, 2) if args.quick else (SIZE, args.draws, args.steps)
+    arms = {"stereo": ARMS["stereo"]} if args.quick else ARMS
+    shipped = ["furnished"] if args.quick else ["furnished", "rooms"]
     runs = os.path.join(args.out, "runs")
     if os.path.exists(runs):
         print(f"error: {runs} exists already: its runs would be resumed, not redone; choose another --out",
@@ -174,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
                                             frame.calibration.K(), height, width, right_margin=margin)
     report = {"machine": machine_info(), "settings": {"data": args.data or "scikit-image's skimage/data/",
                                                       "height": height, "width": width, "steps": steps,
-                                                      "arms": ARMS, "quick": args.quick}, "draws": []}
+                                                      "arms": arms, "quick": args.quick}, "draws": []}
     with tempfile.TemporaryDirectory() as scratch:
         dense = os.path.join(scratch, "dense")  # real_frame.py's evaluation sequence: copy i draws its points
         copies = max(draws, 2)  # the reader wants a frame adjacent to each
@@ -182,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
         views = TumDataset(dense, "test", num_sparse=SPARSE_POINTS)
         for draw in range(draws):
             report["draws"].append(run_draw(views.load(draw), right, frame.calibration.baseline_m, draw, steps,
-                                            scratch, runs))
+                                            scratch, runs, arms, shipped))
     markdown = report_markdown(report)
     save_results(report, markdown, args.out, "real_frame_adaptation")
     print(markdown)

@@ -43,18 +43,25 @@ def test_points_move_along_the_baseline_by_their_disparity_and_keep_their_depth(
     assert crowded[1, 9] == 1.0 and np.count_nonzero(crowded) == 1
 
 
-def test_quick_run_adapts_both_arms_and_scores_them(script, tmp_path):
+def test_the_control_arm_is_the_recipe_without_its_photometric_term(script):
+    from jaxdc.config import apply_overrides, load_config
+
+    recipe = load_config("synthetic")
+    control = apply_overrides(recipe, script.ARMS["no_photometric"])
+    assert recipe.loss.geometry_consistency and not control.loss.geometry_consistency
+    assert apply_overrides(recipe, script.ARMS["stereo"]) == recipe
+
+
+def test_quick_run_adapts_and_scores(script, tmp_path):
     data = write_frame(tmp_path / "frame")
     out = tmp_path / "out"
     assert script.main(["--quick", "--data", str(data), "--out", str(out)]) == 0
     report = json.loads((out / "real_frame_adaptation.json").read_text())
     (draw,) = report["draws"]
     methods = draw["methods"]
-    assert {script.LINEAR, "Ours (shipped furnished model)", "furnished, adapted: stereo",
-            "furnished, adapted: no_photometric"} <= set(methods)
+    assert {script.LINEAR, "Ours (shipped furnished model)", "furnished, adapted: stereo"} <= set(methods)
     assert all(np.isfinite(m["rmse"]) for m in methods.values())
-    for arm in script.ARMS:
-        assert (out / "runs" / f"draw0_{arm}" / "metrics.jsonl").is_file()
+    assert (out / "runs" / "draw0_stereo" / "metrics.jsonl").is_file()
     assert "| furnished, adapted: stereo |" in (out / "real_frame_adaptation.md").read_text()
     # A second run into the same --out would resume those runs instead of redoing them: refused.
     assert script.main(["--quick", "--data", str(data), "--out", str(out)]) == 2
