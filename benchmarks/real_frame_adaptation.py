@@ -80,9 +80,9 @@ def adaptation_sequence(folder: str, left: np.ndarray, right: np.ndarray, sparse
                    [np.eye(4), right_pose], K)
 
 
-def adapt(sequence: str, workdir: str, size: tuple[int, int], steps: int, overrides: list[str]) -> None:
+def adapt(sequence: str, workdir: str, size: tuple[int, int], steps: int, overrides: list[str]) -> str:
     """docs/pretrained.md's `jaxdc poses` and `jaxdc train --init furnished` on `sequence` (frames of `size`),
-    into `workdir`."""
+    into `workdir`; returns the run to score (`workdir`)."""
     from jaxdc import cli
 
     common = ["--set", "data.dataset=tum", "--set", "data.adjacent_offsets=(-1,1)"]
@@ -95,6 +95,7 @@ def adapt(sequence: str, workdir: str, size: tuple[int, int], steps: int, overri
                      f"data.width={size[1]}", *extra])
     if code != 0:
         raise RuntimeError(f"jaxdc train failed in {workdir}")
+    return workdir
 
 
 def score(batch: dict, checkpoints: dict[str, str]) -> dict[str, dict]:
@@ -119,13 +120,13 @@ def run_draw(view: dict, right: np.ndarray, baseline_m: float, draw: int, steps:
     """
     sequence = os.path.join(scratch, f"pair_draw{draw}")
     adaptation_sequence(sequence, view["rgb"], right, view["sparse"][..., 0], view["K"], baseline_m)
-    workdirs = {arm: os.path.join(runs, f"draw{draw}_{arm}") for arm in arms}
-    for arm, overrides in arms.items():
-        adapt(sequence, workdirs[arm], view["rgb"].shape[:2], steps, overrides)
+    adapted = {f"furnished, adapted: {arm}": adapt(sequence, os.path.join(runs, f"draw{draw}_{arm}"),
+                                                   view["rgb"].shape[:2], steps, overrides)
+               for arm, overrides in arms.items()}
     batch = {key: np.asarray(view[key])[None] for key in ("rgb", "sparse", "gt", "K")}
     batch["index"] = np.array([draw])
     checkpoints = {shipped_label(name): SHIPPED_MODELS[name] for name in shipped}
-    checkpoints.update({f"furnished, adapted: {arm}": workdir for arm, workdir in workdirs.items()})
+    checkpoints.update(adapted)
     return {"draw": draw, "methods": score(batch, checkpoints)}
 
 

@@ -1,5 +1,7 @@
 """benchmarks/real_frame_adaptation.py: the right view's sparse map holds the left view's own points, projected
-by the stereo geometry; a quick run adapts both arms and scores them; an existing runs folder is refused."""
+by the stereo geometry; the adaptation runs the documented fine-tuning commands; a quick run writes the pair,
+scores what the adaptation returns and reports it; an existing runs folder is refused. (The commands themselves
+train as tests/train and tests/test_pretrained.py check; here a stand-in keeps the suite short.)"""
 
 import json
 
@@ -52,16 +54,53 @@ def test_the_control_arm_is_the_recipe_without_its_photometric_term(script):
     assert apply_overrides(recipe, script.ARMS["stereo"]) == recipe
 
 
-def test_quick_run_adapts_and_scores(script, tmp_path):
+def test_adapt_runs_the_documented_fine_tuning_commands(script, monkeypatch, tmp_path):
+    from jaxdc import cli
+
+    calls = []
+    monkeypatch.setattr(cli, "main", lambda argv: calls.append(argv) or 0)
+    run = script.adapt("SEQ", str(tmp_path / "run"), (24, 32), 7, script.ARMS["no_photometric"])
+    assert run == str(tmp_path / "run")
+    poses, train = calls
+    assert poses[:4] == ["poses", "--config", "synthetic", "--data"] and "data.dataset=tum" in poses
+    assert train[:5] == ["train", "--config", "synthetic", "--init", "furnished"]
+    for override in ("data.root=SEQ", f"train.workdir={run}", "train.num_steps=7", "train.batch_size=2",
+                     "data.height=24", "data.width=32", "loss.geometry_consistency=False", "data.adjacent_offsets=(-1,1)"):
+        assert override in train
+    monkeypatch.setattr(cli, "main", lambda argv: 1)
+    with pytest.raises(RuntimeError, match="jaxdc poses failed on SEQ"):
+        script.adapt("SEQ", str(tmp_path / "run"), (24, 32), 7, [])
+
+
+def test_quick_run_writes_the_pair_and_scores_the_adapted_run(script, tmp_path, monkeypatch):
+    # The fine-tuning itself (seconds of compile per run) is the shipped rooms model standing in for the adapted
+    # run: what is checked here is the pair the run would adapt on, and that its result is scored and reported.
+    from jaxdc.data.tum import TumDataset
+    from jaxdc.pretrained import SHIPPED_MODELS
+
+    pairs = []
+
+    def stand_in(sequence, workdir, size, steps, overrides):
+        pair = TumDataset(sequence, "train", num_sparse=10**6)  # every stored point
+        pairs.append(([pair.load(i) for i in range(len(pair))], size, steps, overrides))
+        return SHIPPED_MODELS["rooms"]
+
+    monkeypatch.setattr(script, "adapt", stand_in)
     data = write_frame(tmp_path / "frame")
     out = tmp_path / "out"
     assert script.main(["--quick", "--data", str(data), "--out", str(out)]) == 0
+    ((pair, size, steps, overrides),) = pairs
+    assert (size, steps, overrides) == ((24, 32), 2, script.ARMS["stereo"])
+    left, right = pair
+    assert np.count_nonzero(left["sparse"]) == script.SPARSE_POINTS
+    assert 0 < np.count_nonzero(right["sparse"]) <= script.SPARSE_POINTS  # the same points, some out of view
+    assert np.all(np.isin(right["sparse"][right["sparse"] > 0], left["sparse"][left["sparse"] > 0]))
     report = json.loads((out / "real_frame_adaptation.json").read_text())
     (draw,) = report["draws"]
     methods = draw["methods"]
     assert {script.LINEAR, "Ours (shipped furnished model)", "furnished, adapted: stereo"} <= set(methods)
     assert all(np.isfinite(m["rmse"]) for m in methods.values())
-    assert (out / "runs" / "draw0_stereo" / "metrics.jsonl").is_file()
     assert "| furnished, adapted: stereo |" in (out / "real_frame_adaptation.md").read_text()
     # A second run into the same --out would resume those runs instead of redoing them: refused.
+    (out / "runs").mkdir()
     assert script.main(["--quick", "--data", str(data), "--out", str(out)]) == 2
