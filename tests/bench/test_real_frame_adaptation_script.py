@@ -1,7 +1,7 @@
 """benchmarks/real_frame_adaptation.py: the right view's sparse map holds the left view's own points, projected
 by the stereo geometry; the adaptation runs the documented fine-tuning commands; a quick run writes the pair,
-scores what the adaptation returns and reports it; an existing runs folder is refused. (The commands themselves
-train as tests/train and tests/test_pretrained.py check; here a stand-in keeps the suite short.)"""
+scores what the adaptation returns and reports it; an existing runs folder is refused. (Training from an init
+checkpoint is tests/train/test_loop.py's to check; here a stand-in for it keeps the suite short.)"""
 
 import json
 
