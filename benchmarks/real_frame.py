@@ -38,8 +38,7 @@ import numpy as np
 
 from jaxdc.bench.measure import machine_info
 from jaxdc.bench.report import save_results
-from jaxdc.data.middlebury import (frame_at_size, left_to_right, load_stereo_frame, right_in_left_camera,
-                                   skimage_data_folder)
+from jaxdc.data.middlebury import left_to_right, load_stereo_frame, pair_at_size, skimage_data_folder
 from jaxdc.data.sparse import sample_uniform
 from jaxdc.data.tum import TumDataset, write_sequence
 from jaxdc.errors import InputDataError
@@ -106,9 +105,7 @@ def evaluate_size(networks, frame, height: int, width: int, draws: int, folder: 
     measures the frame's statistics at that size."""
     from jaxdc.eval.evaluate import evaluate_networks
 
-    margin = int(np.ceil(frame.calibration.doffs_px))
-    (left, right), depth, K = frame_at_size([frame.left, right_in_left_camera(frame)], frame.depth,
-                                            frame.calibration.K(), height, width, right_margin=margin)
+    left, right, depth, K = pair_at_size(frame, height, width)
     write_sequence(folder, [left] * draws, [depth] * draws, None, K)
     record = evaluate_networks(networks, folder, protocol=PROTOCOL, sparsity=(SPARSE_POINTS,), split="test",
                                dataset="tum", ablation=False)

@@ -40,7 +40,7 @@ import numpy as np
 
 from jaxdc.bench.measure import machine_info
 from jaxdc.bench.report import save_results
-from jaxdc.data.middlebury import frame_at_size, load_stereo_frame, right_in_left_camera, skimage_data_folder
+from jaxdc.data.middlebury import load_stereo_frame, pair_at_size, skimage_data_folder
 from jaxdc.data.tum import TumDataset, write_sequence
 from jaxdc.errors import InputDataError
 from jaxdc.eval.baselines import BASELINE_LABELS
@@ -177,9 +177,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {runs} exists already: its runs would be resumed, not redone; choose another --out",
               file=sys.stderr)
         return 2
-    margin = int(np.ceil(frame.calibration.doffs_px))
-    (left, right), depth, K = frame_at_size([frame.left, right_in_left_camera(frame)], frame.depth,
-                                            frame.calibration.K(), height, width, right_margin=margin)
+    left, right, depth, K = pair_at_size(frame, height, width)
     report = {"machine": machine_info(), "settings": {"data": args.data or "scikit-image's skimage/data/",
                                                       "height": height, "width": width, "steps": steps,
                                                       "arms": arms, "quick": args.quick}, "draws": []}

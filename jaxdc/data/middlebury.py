@@ -216,6 +216,16 @@ def frame_at_size(images: list[np.ndarray], depth: np.ndarray, K: np.ndarray, he
     return resized, depth[np.ix_(rows, cols)], K_new
 
 
+def pair_at_size(frame: StereoFrame, height: int, width: int
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(left, right moved into the left camera, left depth, K) of `frame` at (height, width) by `frame_at_size`,
+    the crop keeping clear of the right view's blank columns."""
+    margin = int(np.ceil(frame.calibration.doffs_px))
+    (left, right), depth, K = frame_at_size([frame.left, right_in_left_camera(frame)], frame.depth,
+                                            frame.calibration.K(), height, width, right_margin=margin)
+    return left, right, depth, K
+
+
 def left_to_right(calibration: StereoCalibration) -> np.ndarray:
     """(4,4) transform of left-camera points into the right camera (for `right_in_left_camera`'s image)."""
     T = np.eye(4)

@@ -88,9 +88,7 @@ def test_the_rendered_pair_read_back_gives_its_depth_and_a_consistent_second_vie
     assert frame.calibration == CALIBRATION
     np.testing.assert_allclose(frame.depth, depth, rtol=1e-5)  # float32 disparities
     np.testing.assert_allclose(frame.left, np.round(left * 255) / 255, atol=1e-12)
-    aligned = middlebury.right_in_left_camera(frame)
-    (image_left, image_right), sized, K = middlebury.frame_at_size(
-        [frame.left, aligned], frame.depth, CALIBRATION.K(), 72, 96, right_margin=int(np.ceil(CALIBRATION.doffs_px)))
+    image_left, image_right, sized, K = middlebury.pair_at_size(frame, 72, 96)
     T = middlebury.left_to_right(CALIBRATION)
     (true_sum, count), = photometric_contrast(image_left, image_right, [sized], K, T)
     assert count > 0.7 * 72 * 96
