@@ -31,6 +31,21 @@ def final_depth(propagation: Propagation, inputs: dict) -> jax.Array:
     return _final(*nnx.split(propagation), inputs)
 
 
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _adam_step(graphdef, learning_rate: float, params, opt_state, inputs: dict, gt: jax.Array, valid: jax.Array):
+    """One Adam step on the masked MSE of the last step's depth. Module-level, keyed on the graphdef and the
+    learning rate, so that every fit of a propagation of the same structure and input shapes shares one compiled
+    program (a control fits a dozen variants)."""
+
+    def loss_of(params):
+        depth = _final(graphdef, params, inputs)
+        return jnp.sum(jnp.where(valid, (depth - gt) ** 2, 0.0)) / jnp.maximum(jnp.sum(valid), 1)
+
+    loss, grads = jax.value_and_grad(loss_of)(params)
+    updates, opt_state = optax.adam(learning_rate).update(grads, opt_state, params)
+    return optax.apply_updates(params, updates), opt_state, loss
+
+
 def fit_to_truth(propagation: Propagation, inputs: dict, gt: jax.Array, valid: jax.Array, steps: int,
                  learning_rate: float) -> tuple[Propagation, list[float]]:
     """Adam on the masked MSE of the last step (module docstring), `steps` full-batch steps.
@@ -39,21 +54,8 @@ def fit_to_truth(propagation: Propagation, inputs: dict, gt: jax.Array, valid: j
     (N, H, W, 1) bool, the pixels the loss counts. Returns (the trained propagation, the loss before each step).
     """
     graphdef, params = nnx.split(propagation)
-    optimizer = optax.adam(learning_rate)
-    count = jnp.maximum(jnp.sum(valid), 1)
-
-    def loss_of(params):
-        depth = _final(graphdef, params, inputs)
-        return jnp.sum(jnp.where(valid, (depth - gt) ** 2, 0.0)) / count
-
-    @jax.jit
-    def step(params, opt_state):
-        loss, grads = jax.value_and_grad(loss_of)(params)
-        updates, opt_state = optimizer.update(grads, opt_state, params)
-        return optax.apply_updates(params, updates), opt_state, loss
-
-    opt_state, losses = optimizer.init(params), []
+    opt_state, losses = optax.adam(learning_rate).init(params), []
     for _ in range(steps):
-        params, opt_state, loss = step(params, opt_state)
+        params, opt_state, loss = _adam_step(graphdef, learning_rate, params, opt_state, inputs, gt, valid)
         losses.append(float(loss))
     return nnx.merge(graphdef, params), losses

@@ -124,7 +124,8 @@ def test_process_shards_partition_the_global_batches(dataset_root):
 def two_device_run(dataset_root, tmp_path_factory):
     """Runs `main` with 2 CPU devices; returns the arrays it saved."""
     out = tmp_path_factory.mktemp("distributed")
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
+    env = dict(os.environ, XLA_FLAGS=f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2",
+               JAX_PLATFORMS="cpu")
     result = subprocess.run([sys.executable, os.path.abspath(__file__), dataset_root, str(out)], env=env,
                             capture_output=True, text=True, timeout=450)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
