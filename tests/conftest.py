@@ -19,8 +19,8 @@ atexit.register(shutil.rmtree, _XLA_CACHE, ignore_errors=True)
 _CACHE_SETTINGS = {"jax_compilation_cache_dir": _XLA_CACHE, "jax_persistent_cache_min_compile_time_secs": 0}
 os.environ.update({name.upper(): str(value) for name, value in _CACHE_SETTINGS.items()})
 # XLA:CPU's LLVM back end at optimisation level 0: compiling, not running, is most of the suite's time (the
-# shapes are small), and level 0 compiles about twice as fast. The programs (HLO, fusions) are the same; only the
-# machine code is less optimised. Appended, so that a flag the caller set stays; subprocesses inherit it.
+# shapes are small), and level 0 compiles faster. The programs (HLO, fusions) are the same; only the machine
+# code is less optimised. Appended, so that a flag the caller set stays; subprocesses inherit it.
 os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_backend_optimization_level=0".strip()
 import jax  # noqa: E402  (after the environment, which subprocesses inherit; jax reads it at import)
 
