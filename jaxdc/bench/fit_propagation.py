@@ -31,15 +31,16 @@ def final_depth(propagation: Propagation, inputs: dict) -> jax.Array:
     return _final(*nnx.split(propagation), inputs)
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1))
-def _adam_step(graphdef, learning_rate: float, params, opt_state, inputs: dict, gt: jax.Array, valid: jax.Array):
-    """One Adam step on the masked MSE of the last step's depth. Module-level, keyed on the graphdef and the
-    learning rate, so that every fit of a propagation of the same structure and input shapes shares one compiled
-    program (a control fits a dozen variants)."""
+@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+def _adam_step(graphdef, learning_rate: float, count: int, params, opt_state, inputs: dict, gt: jax.Array,
+               valid: jax.Array):
+    """One Adam step on the masked MSE (sum over `count` valid pixels) of the last step's depth. Module-level,
+    keyed on the graphdef, the learning rate and the count, so that every fit of a propagation of the same
+    structure and shapes shares one compiled program (a control fits a dozen variants)."""
 
     def loss_of(params):
         depth = _final(graphdef, params, inputs)
-        return jnp.sum(jnp.where(valid, (depth - gt) ** 2, 0.0)) / jnp.maximum(jnp.sum(valid), 1)
+        return jnp.sum(jnp.where(valid, (depth - gt) ** 2, 0.0)) / count
 
     loss, grads = jax.value_and_grad(loss_of)(params)
     updates, opt_state = optax.adam(learning_rate).update(grads, opt_state, params)
@@ -54,8 +55,9 @@ def fit_to_truth(propagation: Propagation, inputs: dict, gt: jax.Array, valid: j
     (N, H, W, 1) bool, the pixels the loss counts. Returns (the trained propagation, the loss before each step).
     """
     graphdef, params = nnx.split(propagation)
+    count = max(int(jnp.sum(valid)), 1)
     opt_state, losses = optax.adam(learning_rate).init(params), []
     for _ in range(steps):
-        params, opt_state, loss = _adam_step(graphdef, learning_rate, params, opt_state, inputs, gt, valid)
+        params, opt_state, loss = _adam_step(graphdef, learning_rate, count, params, opt_state, inputs, gt, valid)
         losses.append(float(loss))
     return nnx.merge(graphdef, params), losses
