@@ -27,6 +27,8 @@ def test_shipped_configs_are_valid(name):
     ("loss.gamma_photometric=-1", "loss.gamma_photometric"),
     ("loss.photometric_reduction='median'", "loss.photometric_reduction"),
     ("loss.photometric_ssim=1.5", "loss.photometric_ssim"),
+    ("loss.image_overlay=1.5", "loss.image_overlay"),
+    ("loss.image_overlay=-0.2", "loss.image_overlay"),
     ("loss.step_weights=(1.0, 1.0)", "loss.step_weights"),  # the synthetic model has 6 steps
     ("data.flip_prob=1.5", "data.flip_prob"),
     ("data.scale_range=(1.2, 1.0)", "data.scale_range"),
@@ -50,7 +52,8 @@ def test_the_boundaries_themselves_are_accepted():
     # negative control: the edge of every range above is a usable value and must stay accepted
     load_config("synthetic", ["train.num_steps=0", "loss.sparse_holdout=0.0", "loss.sparse_holdout=0.999",
                               "data.flip_prob=1.0", "data.scale_range=(1.0, 1.0)", "loss.gamma_photometric=0",
-                              "data.eval_height=64", "data.eval_width=64", "train.max_nonfinite_steps=1"])
+                              "data.eval_height=64", "data.eval_width=64", "train.max_nonfinite_steps=1",
+                              "loss.image_overlay=0.0", "loss.image_overlay=1.0"])
 
 
 def test_every_problem_is_listed_in_one_message():

@@ -30,6 +30,9 @@ class LossConfig:
     step_weights: tuple[float, ...] = ()  # weight per propagation step output (auxiliary loss); () = all 1
     d0_weight: float = 1.0  # weight of Eq. 12 on the raw initial depth D0 (0 = propagation outputs only)
     sparse_holdout: float = 0.0  # fraction of sparse points hidden from the network each step, kept as targets
+    # a > 0 (not the paper's): the network's image gets a screen-space texture of amplitude up to a (0-1 units)
+    # added each step, the photometric term still compares the clean images (jaxdc.train.step.overlay_texture)
+    image_overlay: float = 0.0
     # "self": the paper's self-supervised Eq. 12. "gt_ceiling": DIAGNOSTIC only, MSE on every valid ground-truth
     # pixel instead (jaxdc.losses docstring); refused for a paper-recipe config (`jaxdc.config.check_supervision`).
     supervision: str = "self"
@@ -43,6 +46,7 @@ class LossConfig:
         checks.positive("intensity_scale")
         checks.at_least(1, "photometric_scales")
         checks.fraction("sparse_holdout")
+        checks.fraction("image_overlay", include_one=True)
         checks.fraction("photometric_ssim", include_one=True)
         checks.one_of("photometric_reduction", PHOTOMETRIC_REDUCTIONS)
         checks.require("step_weights", all(math.isfinite(w) and w >= 0 for w in self.step_weights),

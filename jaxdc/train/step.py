@@ -52,6 +52,36 @@ def hide_sparse_points(sparse: jax.Array, key: jax.Array, fraction: float) -> ja
     return jnp.where(keep, sparse, 0.0)
 
 
+# Cell sizes (pixels) of the overlay's two noise layers: fine mottling and blobs of about a tenth of the image.
+_OVERLAY_CELLS = (4, 12)
+
+
+def overlay_texture(rgb: jax.Array, key: jax.Array, amplitude: float) -> jax.Array:
+    """The network's image input: `rgb` (B,H,W,3) in [0,1] plus a random texture fixed to the screen, clipped to [0,1].
+
+    Per sample: value noise at two cell sizes (`_OVERLAY_CELLS`, bilinear from a coarse uniform grid), mixed
+    with blobs thresholded from the coarse layer (sharp edges), centred on 0, tinted by a random colour and scaled
+    by a strength drawn uniformly from [0, amplitude]. Its edges lie wherever the noise puts them, never on a
+    depth edge more often than by chance, so a network that reads depth edges off colour edges is penalised for
+    it on the texture. Only the input changes; the photometric term compares the clean frames.
+    """
+    if amplitude <= 0.0:
+        return rgb
+    batch, height, width, _ = rgb.shape
+    keys = jax.random.split(key, len(_OVERLAY_CELLS) + 3)
+    layers = []
+    for cell, layer_key in zip(_OVERLAY_CELLS, keys):
+        coarse = jax.random.uniform(layer_key, (batch, -(-height // cell) + 1, -(-width // cell) + 1, 1))
+        layers.append(jax.image.resize(coarse, (batch, height, width, 1), "linear"))
+    smooth = sum(layers) / len(layers) - 0.5
+    blobs = (layers[-1] > 0.5).astype(rgb.dtype) - 0.5
+    mix = jax.random.uniform(keys[-3], (batch, 1, 1, 1))
+    tint = jax.random.uniform(keys[-2], (batch, 1, 1, 3), minval=0.5, maxval=1.0)
+    strength = jax.random.uniform(keys[-1], (batch, 1, 1, 1), maxval=amplitude)
+    texture = (mix * blobs + (1.0 - mix) * 2.0 * smooth) * tint * strength
+    return jnp.clip(rgb + texture, 0.0, 1.0)
+
+
 def _select(keep_new: jax.Array, new, old):
     return jax.tree.map(lambda a, b: jnp.where(keep_new, a, b), new, old)
 
@@ -83,12 +113,13 @@ def train_step_fn(optimizer: optax.GradientTransformation, loss_config: LossConf
     """
 
     def step(state: TrainState, batch: dict) -> tuple[TrainState, dict]:
-        sparse_input = hide_sparse_points(batch["sparse"], jax.random.fold_in(state.rng, state.step),
-                                          loss_config.sparse_holdout)
+        step_key = jax.random.fold_in(state.rng, state.step)
+        sparse_input = hide_sparse_points(batch["sparse"], step_key, loss_config.sparse_holdout)
+        image_input = overlay_texture(batch["rgb"], jax.random.fold_in(step_key, 1), loss_config.image_overlay)
 
         def loss_fn(params):
             model = nnx.merge(state.graphdef, params, state.rest)
-            outputs = model(batch["rgb"], sparse_input, batch["K"])
+            outputs = model(image_input, sparse_input, batch["K"])
             loss, metrics = total_loss(outputs, batch, loss_config)
             rest = nnx.state(model, nnx.Not(nnx.Param))
             return loss, (metrics, rest, outputs["depths"][-1])

@@ -12,7 +12,10 @@ import pytest
 from tiny_setup import synthetic_batch, tiny_config
 
 from jaxdc.train.state import build_model, create_train_state
-from jaxdc.train.step import hide_sparse_points, optimizer_and_step, step_inputs, trainable_gradients
+from jaxdc.losses import total_loss
+from flax import nnx
+from jaxdc.train.step import (hide_sparse_points, optimizer_and_step, overlay_texture, step_inputs,
+                              trainable_gradients)
 
 STEPS_PER_EPOCH = 4  # as the loop tests' dataset (8 frames, batch 2): the same compiled step is shared
 METRICS = {"loss", "sparse_mse", "photometric", "smoothness", "photometric_coverage", "pose_valid_fraction",
@@ -129,3 +132,48 @@ def test_hide_sparse_points_drops_a_fraction_and_invents_nothing():
     np.testing.assert_array_equal(hidden, hide(sparse, key, 0.5))  # a pure function of the key
     assert not np.array_equal(hidden, hide(sparse, jax.random.PRNGKey(4), 0.5))
     np.testing.assert_array_equal(hide(sparse, key, 0.0), sparse)
+
+
+@pytest.mark.parametrize("jit", [False, True])
+def test_overlay_texture_is_a_bounded_screen_texture_drawn_from_the_key(jit):
+    rng = np.random.default_rng(1)
+    rgb = (0.3 + 0.4 * rng.random((3, 40, 56, 3))).astype(np.float32)  # clear of 0 and 1: no clipping at 0.3
+    overlay = jax.jit(overlay_texture, static_argnums=2) if jit else overlay_texture
+    key = jax.random.PRNGKey(5)
+    out = np.asarray(overlay(rgb, key, 0.3))
+    added = out - rgb
+    assert np.all((out >= 0) & (out <= 1)) and np.abs(added).max() <= 0.3 + 1e-6
+    # The texture does not depend on the image: the same key adds the same texture to another image.
+    np.testing.assert_allclose(np.asarray(overlay(rgb[:, :, ::-1], key, 0.3)) - rgb[:, :, ::-1], added, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(overlay_texture(rgb, key, 0.3)), out, atol=1e-6)  # jitted = not
+    # A texture, not a shift: it varies across each image (a constant offset would have no edges), unlike
+    # the unchanged input of amplitude 0 and the other key's texture.
+    assert np.all(added.reshape(3, -1).std(axis=1) > 1e-3), added.reshape(3, -1).std(axis=1)
+    np.testing.assert_array_equal(overlay(rgb, key, 0.0), rgb)
+    assert np.abs(np.asarray(overlay(rgb, jax.random.PRNGKey(6), 0.3)) - out).max() > 0.01
+
+
+def test_with_an_image_overlay_the_network_sees_the_texture_and_the_loss_the_clean_frames(setup):
+    config, _, plain_step = setup
+    loss_config = dataclasses.replace(config.loss, image_overlay=0.5)
+    _, train_step = optimizer_and_step(config.train, STEPS_PER_EPOCH, loss_config)
+    state = fresh_state(setup)
+    for seed in range(4):  # a freshly initialised network hardly reads its image; a few steps in, it does
+        state, _ = plain_step(state, step_inputs(synthetic_batch(seed)))
+    batch = step_inputs(synthetic_batch(5))
+    key = jax.random.fold_in(state.rng, state.step)
+    textured = overlay_texture(jnp.asarray(batch["rgb"]), jax.random.fold_in(key, 1), 0.5)
+    sparse = hide_sparse_points(jnp.asarray(batch["sparse"]), key, loss_config.sparse_holdout)
+    model = nnx.merge(state.graphdef, state.params, state.rest)
+
+    def loss_of(image_input, photometric_rgb):
+        outputs = model(image_input, sparse, jnp.asarray(batch["K"]))
+        return float(total_loss(outputs, dict(batch, rgb=photometric_rgb), loss_config)[0])
+
+    expected = loss_of(textured, batch["rgb"])
+    wrong = {"the clean input": loss_of(batch["rgb"], batch["rgb"]),
+             "the textured photometric target": loss_of(textured, textured)}
+    _, metrics = train_step(state, batch)
+    np.testing.assert_allclose(float(metrics["loss"]), expected, rtol=1e-5)  # measured: 1e-7 apart
+    for what, value in wrong.items():  # each mistake moves the loss 10x the tolerance or more (clean input: 5e-4)
+        assert abs(value - expected) > 1e-4 * expected, what

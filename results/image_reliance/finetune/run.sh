@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Does a screen-fixed texture on the network's image (loss.image_overlay) stop the furnished model drawing a real
+# image's texture into its depth? 600 steps fine-tuned from the shipped furnished model on the furnished recipe's
+# scenes (30 x 8 frames at 96x128, seed 0) with the shipped model's loss weights (photometric 1, smoothness 0.01)
+# at learning rate 5e-4: ft_control without the overlay (the control for the 600 extra steps), ft_overlay03 and
+# ft_overlay10 with overlays of strength up to 0.3 and 1.0 (both fixed before any result). Each evaluated on the
+# furnished validation scenes (seed 1's 5 held-out scenes) and, with benchmarks/image_reliance.py, on those
+# scenes and on the real frame with its image as is, grey, blurred and blank.
+#   bash results/image_reliance/finetune/run.sh [WORK]     (default WORK = runs/image_reliance)
+# Run time on 2 idle cores: about 10 min per fine-tune, a minute per evaluation, 5 min for image_reliance.py.
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+repo="$(cd "$here/../../.." && pwd)"
+work="${1:-runs/image_reliance}"
+mkdir -p "$work" && cd "$work"
+[ -d data ] || jaxdc synth --style furnished --out data --scenes 30 --frames 8 --height 96 --width 128 --seed 0 --test-scenes 5
+[ -d val ] || jaxdc synth --style furnished --out val --scenes 10 --frames 8 --height 96 --width 128 --seed 1 --test-scenes 5
+[ -f data/poses_train.npz ] || jaxdc poses --data data --split train --workers 2
+finetune() {  # name, overrides...
+  local name=$1; shift
+  [ -d "runs/$name/checkpoints" ] || jaxdc train --config synthetic --init furnished --set data.root=data \
+      --set "train.workdir=runs/$name" --set train.num_steps=600 --set train.learning_rate=5e-4 \
+      --set train.lr_halving_steps=10000 --set loss.gamma_photometric=1.0 --set loss.gamma_smoothness=0.01 "$@"
+  [ -f "evals/val/$name/results.json" ] || jaxdc eval --checkpoint "runs/$name" --data val --out "evals/val/$name"
+  mkdir -p "$here/runs/$name" "$here/evals/val/$name"
+  cp "runs/$name/config.json" "runs/$name/metrics.jsonl" "$here/runs/$name/"
+  cp "evals/val/$name/results.json" "evals/val/$name/tables.md" "$here/evals/val/$name/"
+}
+finetune ft_control
+finetune ft_overlay03 --set loss.image_overlay=0.3
+finetune ft_overlay10 --set loss.image_overlay=1.0
+python "$repo/benchmarks/image_reliance.py" --out "$here" --checkpoint runs/ft_control \
+    --checkpoint runs/ft_overlay03 --checkpoint runs/ft_overlay10

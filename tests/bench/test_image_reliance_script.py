@@ -1,0 +1,57 @@
+"""benchmarks/image_reliance.py: the image variants, and a quick run on the furnished style and a frame the test
+writes in scikit-image's layout, in which only the network's image changes between variants."""
+
+import json
+
+import numpy as np
+import pytest
+from benchmark_scripts import load_benchmark_script
+from test_real_frame_script import write_frame
+
+from jaxdc.pretrained import SHIPPED_MODELS
+
+
+@pytest.fixture(scope="module")
+def script():
+    return load_benchmark_script("image_reliance.py")
+
+
+def test_image_variants_grey_blur_and_blank_the_image(script):
+    rng = np.random.default_rng(0)
+    rgb = rng.random((20, 24, 3)).astype(np.float32)
+    variants = {name: np.asarray(f(rgb)) for name, f in script.IMAGE_VARIANTS.items()}
+    grey, blurred, blank = (variants[n] for n in list(script.IMAGE_VARIANTS)[1:])
+    np.testing.assert_array_equal(variants["as is"], rgb)
+    np.testing.assert_allclose(grey[..., 0], grey[..., 2])
+    np.testing.assert_allclose(grey[..., 0], rgb @ np.float32([0.299, 0.587, 0.114]), atol=1e-3)
+    roughness = lambda x: np.abs(np.diff(x, axis=1)).mean()  # noqa: E731
+    assert roughness(blurred) < 0.25 * roughness(rgb)
+    np.testing.assert_allclose(blank, np.broadcast_to(rgb.mean(axis=(0, 1)), rgb.shape), atol=1e-6)
+    assert all(v.shape == rgb.shape and v.dtype == np.float32 for v in variants.values())
+
+
+def test_quick_run_changes_only_the_networks_image(script, tmp_path):
+    data = write_frame(tmp_path / "frame")
+    out = tmp_path / "out"
+    assert script.main(["--quick", "--data", str(data), "--out", str(out),
+                        "--checkpoint", SHIPPED_MODELS["furnished"]]) == 0
+    report = json.loads((out / "image_reliance.json").read_text())
+    for name in ("synthetic", "real"):
+        variants = report[name]
+        assert list(variants) == list(script.IMAGE_VARIANTS)
+        rows = {v: {r["method"]: r["metrics"] for r in results} for v, results in variants.items()}
+        reference = rows["as is"]
+        # Methods that do not read the image score identically in every variant: the sparse points and the
+        # depth are the same files. The network's score moves when its image is blanked: the variant reached it.
+        for method in (script.LINEAR, "Scaffold (the network's input interpolation)"):
+            assert all(rows[v][method] == reference[method] for v in rows), (name, method)
+        network = "Ours (shipped furnished model)"
+        assert rows["blank (mean colour)"][network]["mae"] != reference[network]["mae"], name
+        assert all(np.isfinite(m["rmse"]) for v in rows.values() for m in v.values())
+    markdown = (out / "image_reliance.md").read_text()
+    assert "| Ours (shipped furnished model) |" in markdown and "MAE, blank (mean colour)" in markdown
+
+
+def test_a_missing_frame_is_an_error_and_writes_nothing(script, tmp_path, capsys):
+    assert script.main(["--data", str(tmp_path / "nowhere"), "--out", str(tmp_path / "out")]) == 2
+    assert "nowhere" in capsys.readouterr().err and not (tmp_path / "out").exists()
