@@ -3,11 +3,13 @@
 # image's texture into its depth? 600 steps fine-tuned from the shipped furnished model on the furnished recipe's
 # scenes (30 x 8 frames at 96x128, seed 0) with the shipped model's loss weights (photometric 1, smoothness 0.01)
 # at learning rate 5e-4: ft_control without the overlay (the control for the 600 extra steps), ft_overlay03 and
-# ft_overlay10 with overlays of strength up to 0.3 and 1.0 (both fixed before any result). Each evaluated on the
+# ft_overlay10 with overlays of strength up to 0.3 and 1.0 (both fixed before any result); after them
+# ft_contrast09, the colour jitter's contrast range widened from 0.8-1.2 to 0.1-1.9 (data.contrast=0.9), since the
+# real frame's image has about twice the synthetic frames' local contrast. Each evaluated on the
 # furnished validation scenes (seed 1's 5 held-out scenes) and, with benchmarks/image_reliance.py, on those
 # scenes and on the real frame with its image as is, grey, blurred and blank.
 #   bash results/image_reliance/finetune/run.sh [WORK]     (default WORK = runs/image_reliance)
-# Run time on 2 idle cores: about 10 min per fine-tune, a minute per evaluation, 5 min for image_reliance.py.
+# Run time on 2 idle cores: about 10 min per fine-tune (4), a minute per evaluation, 5 min for image_reliance.py.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 repo="$(cd "$here/../../.." && pwd)"
@@ -29,5 +31,6 @@ finetune() {  # name, overrides...
 finetune ft_control
 finetune ft_overlay03 --set loss.image_overlay=0.3
 finetune ft_overlay10 --set loss.image_overlay=1.0
+finetune ft_contrast09 --set data.contrast=0.9
 python "$repo/benchmarks/image_reliance.py" --out "$here" --checkpoint runs/ft_control \
-    --checkpoint runs/ft_overlay03 --checkpoint runs/ft_overlay10
+    --checkpoint runs/ft_overlay03 --checkpoint runs/ft_overlay10 --checkpoint runs/ft_contrast09
