@@ -58,8 +58,9 @@ def save_model_file(path: str | os.PathLike, model: nnx.Module, config: Config, 
                     overwrite: bool = False) -> str:
     """Writes `model` (built from `config`) and `provenance` (JSON-ready) to the model file `path`.
 
-    The file appears complete or not at all (written beside it, then renamed). InputDataError naming
-    `path` if it exists and `overwrite` is off, or if a variable is not finite (nothing is written).
+    The file appears complete or not at all (written beside it, then renamed); missing folders above it are
+    made. InputDataError naming `path` if it exists and `overwrite` is off, if a variable is not finite, or if
+    it cannot be written (a file where a folder should be, no permission): nothing is written then.
     Returns the path.
     """
     path = os.fspath(path)
@@ -74,9 +75,13 @@ def save_model_file(path: str | os.PathLike, model: nnx.Module, config: Config, 
     arrays[META_KEY] = np.array(json.dumps(meta, sort_keys=True))
     partial = f"{path}.partial-{os.getpid()}"
     try:
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
         with open(partial, "wb") as f:
             np.savez(f, **arrays)
         os.replace(partial, path)
+    except OSError as error:
+        where = f": {error.filename}" if error.filename else ""
+        raise InputDataError(path, f"could not be written ({error.strerror or error}{where})") from None
     finally:
         if os.path.exists(partial):
             os.remove(partial)

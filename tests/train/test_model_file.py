@@ -68,6 +68,17 @@ def test_an_existing_file_is_not_overwritten_without_asking(saved, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["mine.npz"]  # no partial file left beside it
 
 
+def test_missing_folders_are_made_and_an_unwritable_place_is_a_clear_error(saved, tmp_path):
+    path, model, config = saved
+    nested = tmp_path / "new" / "models" / "mine.npz"
+    save_model_file(nested, model, config, PROVENANCE)
+    assert load_model_file(nested)[2] == PROVENANCE
+    (tmp_path / "afile").write_bytes(b"mine")
+    with pytest.raises(InputDataError, match=r"afile/mine.npz: could not be written \(.*afile\)"):
+        save_model_file(tmp_path / "afile" / "mine.npz", model, config, PROVENANCE)
+    assert (tmp_path / "afile").read_bytes() == b"mine"
+
+
 def test_a_non_finite_model_is_not_written(saved, tmp_path):
     _, model, config = saved
     broken = build_model(config)

@@ -5,11 +5,14 @@
 # at learning rate 5e-4: ft_control without the overlay (the control for the 600 extra steps), ft_overlay03 and
 # ft_overlay10 with overlays of strength up to 0.3 and 1.0 (both fixed before any result); after them
 # ft_contrast09, the colour jitter's contrast range widened from 0.8-1.2 to 0.1-1.9 (data.contrast=0.9), since the
-# real frame's image has about twice the synthetic frames' local contrast. Each evaluated on the
+# real frame's image has about twice the synthetic frames' local contrast; then ft_smoothness01 and ft_smoothness03,
+# the smoothness prior 10 and 30 times the shipped model's (loss.gamma_smoothness 0.1, the recipe's and the rooms
+# model's, and 0.3), since the blanked model's error on the frame is mostly off the depth edges, where the prior
+# acts (these two were chosen after the real frame's scores of the first four). Each evaluated on the
 # furnished validation scenes (seed 1's 5 held-out scenes) and, with benchmarks/image_reliance.py, on those
 # scenes and on the real frame with its image as is, grey, blurred and blank.
 #   bash results/image_reliance/finetune/run.sh [WORK]     (default WORK = runs/image_reliance)
-# Run time on 2 idle cores: about 10 min per fine-tune (4), a minute per evaluation, 5 min for image_reliance.py.
+# Run time on 2 idle cores: about 10 min per fine-tune (6), a minute per evaluation, 5 min for image_reliance.py, 3 for real_frame.py.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 repo="$(cd "$here/../../.." && pwd)"
@@ -32,5 +35,13 @@ finetune ft_control
 finetune ft_overlay03 --set loss.image_overlay=0.3
 finetune ft_overlay10 --set loss.image_overlay=1.0
 finetune ft_contrast09 --set data.contrast=0.9
+finetune ft_smoothness01 --set loss.gamma_smoothness=0.1
+finetune ft_smoothness03 --set loss.gamma_smoothness=0.3
 python "$repo/benchmarks/image_reliance.py" --out "$here" --checkpoint runs/ft_control \
-    --checkpoint runs/ft_overlay03 --checkpoint runs/ft_overlay10 --checkpoint runs/ft_contrast09
+    --checkpoint runs/ft_overlay03 --checkpoint runs/ft_overlay10 --checkpoint runs/ft_contrast09 \
+    --checkpoint runs/ft_smoothness01 --checkpoint runs/ft_smoothness03
+python "$repo/benchmarks/real_frame.py" --out "$here/real_frame" --checkpoint runs/ft_control \
+    --checkpoint runs/ft_smoothness01 --checkpoint runs/ft_smoothness03
+mkdir -p "$here/models"
+[ -f "$here/models/ft_smoothness03.npz" ] || jaxdc export --checkpoint runs/ft_smoothness03 \
+    --out "$here/models/ft_smoothness03.npz"
