@@ -42,6 +42,10 @@ python "$repo/benchmarks/image_reliance.py" --out "$here" --checkpoint runs/ft_c
     --checkpoint runs/ft_smoothness01 --checkpoint runs/ft_smoothness03
 python "$repo/benchmarks/real_frame.py" --out "$here/real_frame" --checkpoint runs/ft_control \
     --checkpoint runs/ft_smoothness01 --checkpoint runs/ft_smoothness03
+# Once, on the furnished test scenes: the kept model beside its control.
+[ -f evals/test/ft/results.json ] || jaxdc eval --checkpoint runs/ft_smoothness03 --checkpoint runs/ft_control \
+    --data data --split test --out evals/test/ft
+mkdir -p "$here/evals/test" && cp evals/test/ft/results.json evals/test/ft/tables.md "$here/evals/test/"
 mkdir -p "$here/models"
 [ -f "$here/models/ft_smoothness03.npz" ] || jaxdc export --checkpoint runs/ft_smoothness03 \
     --out "$here/models/ft_smoothness03.npz"
