@@ -1,5 +1,5 @@
 """The jitted train step: every parameter learns (or only the propagation's), the loss falls, one compilation,
-non-finite batches."""
+non-finite batches; the network's input with sparse points hidden or an image overlay."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from flax import nnx
 from tiny_setup import synthetic_batch, tiny_config
 
-from jaxdc.train.state import build_model, create_train_state
 from jaxdc.losses import total_loss
-from flax import nnx
+from jaxdc.train.state import build_model, create_train_state
 from jaxdc.train.step import (hide_sparse_points, optimizer_and_step, overlay_texture, step_inputs,
                               trainable_gradients)
 
