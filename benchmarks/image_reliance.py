@@ -12,7 +12,8 @@ the same files, so linear interpolation scores the same in every variant.
   --height 96 --width 128 --seed 1 --test-scenes 5`, its 5 held-out scenes, 40 images), protocol `synthetic`;
 - real: the Middlebury 2014 Motorcycle frame at 96x128, DRAWS draws of its points, as benchmarks/real_frame.py
   writes it (the same TUM-format copies, so "as is" there reproduces real_frame.md), protocol `nyu`.
-A network whose MAE rises when its image is blanked uses the image; one that improves on the real frame when its
+Beside the scores, each set's local contrast (`local_contrast`, over every colour image of its files: for the
+synthetic set all 10 scenes). A network whose MAE rises when its image is blanked uses the image; one that improves on the real frame when its
 image is blanked or blurred draws something into the depth from that frame's image that does not belong there.
 --quick: 2 scenes of 4 frames at 24x32 and 2 draws of the frame at 24x32 (to check that it runs).
 
@@ -44,6 +45,7 @@ from jaxdc.pretrained import SHIPPED_MODELS
 SPARSE_POINTS = 500
 DRAWS = 8
 BLUR_SIGMA_PX = 2.0
+CONTRAST_SIGMAS_PX = (1.0, 4.0)  # scales of the images' local contrast reported beside the scores
 LINEAR = BASELINE_LABELS["linear"]
 CHECKPOINTS = (SHIPPED_MODELS["furnished"], SHIPPED_MODELS["rooms"])
 SYNTHETIC = dict(scenes=10, frames=8, height=96, width=128, seed=1, test_scenes=5)  # the furnished validation scenes
@@ -62,6 +64,13 @@ IMAGE_VARIANTS = {  # name -> (H,W,3) float32 [0,1] -> the same
 }
 
 
+def local_contrast(rgb: np.ndarray, sigma_px: float) -> float:
+    """Mean |g - blur(g)| of the grey level g of `rgb` (H,W,3) in [0,1], blur a Gaussian of sigma_px pixels: how
+    much detail the image holds at scales up to about sigma_px."""
+    grey = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+    return float(np.abs(grey - cv2.GaussianBlur(grey, (0, 0), sigma_px)).mean())
+
+
 def _write_rgb(path: str, rgb: np.ndarray) -> None:
     if not cv2.imwrite(path, np.uint8(np.clip(np.round(rgb * 255), 0, 255))[..., ::-1]):
         raise InputDataError(path, "cv2.imwrite could not write the PNG")
@@ -77,10 +86,13 @@ def replace_images(folder: str, pattern: str, variant) -> int:
 
 def evaluate_variants(networks, base: str, pattern: str, scratch: str, **evaluate) -> dict:
     """{variant: evaluate_networks's results} on copies of the dataset at `base` whose colour images (the glob
-    `pattern`) are replaced by each variant (the "as is" copy goes through the same 8-bit encoding)."""
+    `pattern`) are replaced by each variant (the "as is" copy goes through the same 8-bit encoding), and under
+    "local_contrast" the images' mean `local_contrast` at each of CONTRAST_SIGMAS_PX."""
     from jaxdc.eval.evaluate import evaluate_networks
 
-    out = {}
+    images = [read_rgb(path).astype(np.float32) for path in sorted(glob.glob(os.path.join(base, pattern)))]
+    out = {"local_contrast": {f"{sigma:g}": float(np.mean([local_contrast(im, sigma) for im in images]))
+                              for sigma in CONTRAST_SIGMAS_PX}}
     for name, variant in IMAGE_VARIANTS.items():
         folder = os.path.join(scratch, name.split()[0])
         shutil.copytree(base, folder)
@@ -110,13 +122,16 @@ def real_set(networks, frame, scratch: str, quick: bool) -> dict:
     return evaluate_variants(networks, base, "rgb/*.png", os.path.join(scratch, "real"), dataset="tum", protocol="nyu")
 
 
-def set_markdown(title: str, variants: dict) -> str:
+def set_markdown(title: str, record: dict) -> str:
     """One table: per method, MAE and RMSE over linear interpolation's in each image variant."""
+    variants = {name: rows for name, rows in record.items() if name in IMAGE_VARIANTS}
     names = list(variants)
     linear = next(r["metrics"] for r in variants[names[0]] if r["method"] == LINEAR)
+    contrast = ", ".join(f"{value:.3f} at {sigma} px" for sigma, value in record["local_contrast"].items())
     lines = [f"### {title} ({variants[names[0]][0]['num_images']} images)", "",
              "MAE / linear interpolation's, then RMSE / linear's, per image variant; linear interpolation: MAE "
-             f"{linear['mae']:.4f} m, RMSE {linear['rmse']:.4f} m.", "",
+             f"{linear['mae']:.4f} m, RMSE {linear['rmse']:.4f} m. The images' local contrast (mean |g - blur(g)| "
+             f"of their grey level, 0-1): {contrast}.", "",
              "| method | " + " | ".join(f"MAE, {n}" for n in names) + " | " + " | ".join(f"RMSE, {n}" for n in names)
              + " |", "| --- |" + " ---: |" * (2 * len(names))]
     for i, r in enumerate(variants[names[0]]):

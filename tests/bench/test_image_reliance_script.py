@@ -3,6 +3,7 @@ writes in scikit-image's layout, in which only the network's image changes betwe
 
 import json
 
+import cv2
 import numpy as np
 import pytest
 from benchmark_scripts import load_benchmark_script
@@ -30,6 +31,16 @@ def test_image_variants_grey_blur_and_blank_the_image(script):
     assert all(v.shape == rgb.shape and v.dtype == np.float32 for v in variants.values())
 
 
+def test_local_contrast_measures_detail_below_the_blur_scale(script):
+    rng = np.random.default_rng(1)
+    flat = np.full((32, 40, 3), 0.5, np.float32)
+    noisy = np.clip(flat + 0.1 * rng.standard_normal(flat.shape), 0, 1).astype(np.float32)
+    smoothed = cv2.GaussianBlur(noisy, (0, 0), 3.0)
+    assert script.local_contrast(flat, 1.0) == 0.0
+    assert script.local_contrast(noisy, 1.0) > 0.03  # pixel noise is local detail
+    assert script.local_contrast(smoothed, 1.0) < 0.1 * script.local_contrast(noisy, 1.0)  # blurred, it is gone
+
+
 def test_quick_run_changes_only_the_networks_image(script, tmp_path):
     data = write_frame(tmp_path / "frame")
     out = tmp_path / "out"
@@ -37,8 +48,10 @@ def test_quick_run_changes_only_the_networks_image(script, tmp_path):
                         "--checkpoint", SHIPPED_MODELS["furnished"]]) == 0
     report = json.loads((out / "image_reliance.json").read_text())
     for name in ("synthetic", "real"):
-        variants = report[name]
+        variants = dict(report[name])
+        contrast = variants.pop("local_contrast")
         assert list(variants) == list(script.IMAGE_VARIANTS)
+        assert all(value > 0 for value in contrast.values()) and len(contrast) == 2
         rows = {v: {r["method"]: r["metrics"] for r in results} for v, results in variants.items()}
         reference = rows["as is"]
         # Methods that do not read the image score identically in every variant: the sparse points and the

@@ -5,7 +5,7 @@
 # at learning rate 5e-4: ft_control without the overlay (the control for the 600 extra steps), ft_overlay03 and
 # ft_overlay10 with overlays of strength up to 0.3 and 1.0 (both fixed before any result); after them
 # ft_contrast09, the colour jitter's contrast range widened from 0.8-1.2 to 0.1-1.9 (data.contrast=0.9), since the
-# real frame's image has about twice the synthetic frames' local contrast; then ft_smoothness01 and ft_smoothness03,
+# real frame's image has up to twice the synthetic frames' local contrast; then ft_smoothness01 and ft_smoothness03,
 # the smoothness prior 10 and 30 times the shipped model's (loss.gamma_smoothness 0.1, the recipe's and the rooms
 # model's, and 0.3), since the blanked model's error on the frame is mostly off the depth edges, where the prior
 # acts (these two were chosen after the real frame's scores of the first four). Each evaluated on the
