@@ -68,16 +68,16 @@ def overlay_texture(rgb: jax.Array, key: jax.Array, amplitude: float) -> jax.Arr
     if amplitude <= 0.0:
         return rgb
     batch, height, width, _ = rgb.shape
-    keys = jax.random.split(key, len(_OVERLAY_CELLS) + 3)
+    *layer_keys, mix_key, tint_key, strength_key = jax.random.split(key, len(_OVERLAY_CELLS) + 3)
     layers = []
-    for cell, layer_key in zip(_OVERLAY_CELLS, keys):
+    for cell, layer_key in zip(_OVERLAY_CELLS, layer_keys):
         coarse = jax.random.uniform(layer_key, (batch, -(-height // cell) + 1, -(-width // cell) + 1, 1))
         layers.append(jax.image.resize(coarse, (batch, height, width, 1), "linear"))
     smooth = sum(layers) / len(layers) - 0.5
     blobs = (layers[-1] > 0.5).astype(rgb.dtype) - 0.5
-    mix = jax.random.uniform(keys[-3], (batch, 1, 1, 1))
-    tint = jax.random.uniform(keys[-2], (batch, 1, 1, 3), minval=0.5, maxval=1.0)
-    strength = jax.random.uniform(keys[-1], (batch, 1, 1, 1), maxval=amplitude)
+    mix = jax.random.uniform(mix_key, (batch, 1, 1, 1))
+    tint = jax.random.uniform(tint_key, (batch, 1, 1, 3), minval=0.5, maxval=1.0)
+    strength = jax.random.uniform(strength_key, (batch, 1, 1, 1), maxval=amplitude)
     texture = (mix * blobs + (1.0 - mix) * 2.0 * smooth) * tint * strength
     return jnp.clip(rgb + texture, 0.0, 1.0)
 
