@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import datetime
 import importlib
+import importlib.metadata
 import os
 import platform
 import resource
@@ -17,10 +18,18 @@ import numpy as np
 
 
 def _version(module_name: str) -> str | None:
+    """The module's __version__, else its distribution's version (rpx_benchmark has no __version__), else
+    "unknown"; None when it is not installed."""
     try:
-        return getattr(importlib.import_module(module_name), "__version__", "unknown")
+        module = importlib.import_module(module_name)
     except ImportError:
         return None
+    if hasattr(module, "__version__"):
+        return module.__version__
+    try:
+        return importlib.metadata.version(module_name.replace("_", "-"))
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
 
 
 def _transparent_hugepages() -> str | None:

@@ -2,6 +2,7 @@
 
 import importlib.util
 import os
+import sys
 
 BENCHMARKS = os.path.join(os.path.dirname(__file__), "..", "..", "benchmarks")
 
@@ -11,5 +12,7 @@ def load_benchmark_script(filename: str):
     spec = importlib.util.spec_from_file_location(filename.removesuffix(".py") + "_script",
                                                   os.path.join(BENCHMARKS, filename))
     module = importlib.util.module_from_spec(spec)
+    # Registered before it runs, as an import would: dataclasses look their module up by name.
+    sys.modules[spec.name] = module
     spec.loader.exec_module(module)
     return module

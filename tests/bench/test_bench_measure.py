@@ -1,5 +1,6 @@
 """Measurement helpers: the memory sampler, the timers, the bounds and the machine record."""
 
+import importlib.metadata
 import mmap
 import time
 
@@ -63,6 +64,20 @@ def test_machine_info_records_versions_and_absent_modules():
     assert info["a_module_that_is_not_installed"] is None
     assert info["cores"] >= 1 and info["jax"]
     assert "glibc_tunables" in info and "transparent_hugepages" in info
+
+
+def test_a_module_without_version_gets_its_distributions(tmp_path, monkeypatch):
+    """typing_extensions (installed with jax) has no __version__: its distribution's version stands in. A module
+    that no distribution of its name installed is "unknown", not a guess."""
+    import typing_extensions
+
+    assert not hasattr(typing_extensions, "__version__")
+    (tmp_path / "jaxdc_no_version_module.py").write_text("")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    info = measure.machine_info(extra_modules=("jaxdc_no_version_module", "typing_extensions", "pytest"))
+    assert info["typing_extensions"] == importlib.metadata.version("typing-extensions")
+    assert info["jaxdc_no_version_module"] == "unknown"
+    assert info["pytest"] == pytest.__version__
 
 
 def test_timed_runs_warm_up_calls_untimed():

@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from jaxdc.data import middlebury
+from jaxdc.data import frame_resize, middlebury
 from jaxdc.data.synth.furnished import make_furnished_scene, render_furnished_frame
 from jaxdc.errors import InputDataError
 from jaxdc.eval.photometric_contrast import photometric_contrast
@@ -96,7 +96,7 @@ def test_the_rendered_pair_read_back_gives_its_depth_and_a_consistent_second_vie
     # Controls: a wrong baseline, and the right view without its principal-point offset, both explain it worse.
     wrong = middlebury.left_to_right(dataclasses.replace(CALIBRATION, baseline_m=1.5 * CALIBRATION.baseline_m))
     (wrong_sum, wrong_count), = photometric_contrast(image_left, image_right, [sized], K, wrong)
-    (_, unshifted), _, _ = middlebury.frame_at_size([frame.left, frame.right], frame.depth, CALIBRATION.K(), 72, 96,
+    (_, unshifted), _, _ = frame_resize.frame_at_size([frame.left, frame.right], frame.depth, CALIBRATION.K(), 72, 96,
                                                     right_margin=9)
     (raw_sum, raw_count), = photometric_contrast(image_left, unshifted, [sized], K, T)
     assert true_error < 8.0  # resampling and the 8-bit images only, on 0-255
@@ -109,9 +109,9 @@ def test_crop_and_resize_keep_each_pixel_on_its_source_ray():
     depth = np.broadcast_to(1.0 + np.arange(w, dtype=np.float64)[None, :] / 100, (h, w)).copy()
     K = middlebury.SKIMAGE_MOTORCYCLE.K()
     for height, width, margin in ((96, 128, 0), (228, 304, 32), (60, 40, 0), (96, 128, 100)):
-        (colour,), sized, K_new = middlebury.frame_at_size([rgb], depth, K, height, width, right_margin=margin)
+        (colour,), sized, K_new = frame_resize.frame_at_size([rgb], depth, K, height, width, right_margin=margin)
         assert colour.shape == (height, width, 3) and sized.shape == (height, width)
-        y0, x0, crop_h, crop_w = middlebury.crop_window((h, w), height, width, margin)
+        y0, x0, crop_h, crop_w = frame_resize.crop_window((h, w), height, width, margin)
         assert x0 >= 0 and x0 + crop_w <= w - margin and abs(crop_w / crop_h - width / height) < 0.01
         u, v = np.meshgrid(np.arange(width), np.arange(height))
         source_u = (u + 0.5) * crop_w / width - 0.5 + x0
