@@ -10,7 +10,11 @@
 # model's, and 0.3), since the blanked model's error on the frame is mostly off the depth edges, where the prior
 # acts (these two were chosen after the real frame's scores of the first four). Each evaluated on the
 # furnished validation scenes (seed 1's 5 held-out scenes) and, with benchmarks/image_reliance.py, on those
-# scenes and on the real frame with its image as is, grey, blurred and blank.
+# scenes and on the real frame with its image as is, grey, blurred and blank. Added later, after the second real
+# frame's protocol (results/real_frame_rpx/PROTOCOL.md) and measured once: all six on RPX's frame, by
+# benchmarks/real_frame.py --frame rpx and benchmarks/image_reliance.py --frame rpx (needs rpx-benchmark).
+# Then three more, chosen on both real frames as validation by the rule fixed in PROTOCOL_real_validation.md
+# before they were trained: ft_smoothness10, ft_smoothness03_overlay10 and ft_smoothness10_overlay10.
 #   bash results/image_reliance/finetune/run.sh [WORK]     (default WORK = runs/image_reliance)
 # Run time on 2 idle cores: about 10 min per fine-tune (6), a minute per evaluation, 5 min for image_reliance.py, 3 for real_frame.py.
 set -euo pipefail
@@ -42,6 +46,17 @@ python "$repo/benchmarks/image_reliance.py" --out "$here" --checkpoint runs/ft_c
     --checkpoint runs/ft_smoothness01 --checkpoint runs/ft_smoothness03
 python "$repo/benchmarks/real_frame.py" --out "$here/real_frame" --checkpoint runs/ft_control \
     --checkpoint runs/ft_smoothness01 --checkpoint runs/ft_smoothness03
+six=(--checkpoint runs/ft_control --checkpoint runs/ft_overlay03 --checkpoint runs/ft_overlay10
+     --checkpoint runs/ft_contrast09 --checkpoint runs/ft_smoothness01 --checkpoint runs/ft_smoothness03)
+python "$repo/benchmarks/real_frame.py" --frame rpx --out "$here/real_frame_rpx" "${six[@]}"
+python "$repo/benchmarks/image_reliance.py" --frame rpx --out "$here/image_reliance_rpx" "${six[@]}"
+finetune ft_smoothness10 --set loss.gamma_smoothness=1.0
+finetune ft_smoothness03_overlay10 --set loss.gamma_smoothness=0.3 --set loss.image_overlay=1.0
+finetune ft_smoothness10_overlay10 --set loss.gamma_smoothness=1.0 --set loss.image_overlay=1.0
+three=(--checkpoint runs/ft_smoothness03 --checkpoint runs/ft_smoothness10 --checkpoint runs/ft_smoothness03_overlay10
+       --checkpoint runs/ft_smoothness10_overlay10)
+python "$repo/benchmarks/real_frame.py" --out "$here/real_validation/motorcycle" "${three[@]}"
+python "$repo/benchmarks/real_frame.py" --frame rpx --out "$here/real_validation/rpx" "${three[@]}"
 # Once, on the furnished test scenes: the kept model beside its control.
 [ -f evals/test/ft/results.json ] || jaxdc eval --checkpoint runs/ft_smoothness03 --checkpoint runs/ft_control \
     --data data --split test --out evals/test/ft
