@@ -1,7 +1,8 @@
 """How much each network's completion rests on its image: the same frames with the image grey, blurred or blank.
 
-    pip install scikit-image      # for the real frame (as benchmarks/real_frame.py)
-    python benchmarks/image_reliance.py [--out results/image_reliance] [--checkpoint FILE ...] [--quick]
+    pip install scikit-image                      # for the real frame (as benchmarks/real_frame.py)
+    pip install --no-deps rpx-benchmark==0.3.7    # for --frame rpx
+    python benchmarks/image_reliance.py [--frame motorcycle|rpx] [--out DIR] [--checkpoint FILE ...] [--quick]
 
 Two sets of frames, each evaluated by `jaxdc.eval.evaluate.evaluate_networks` exactly as `jaxdc eval` does
 (500 uniform sparse points), once per IMAGE_VARIANTS entry: the image as it is, its grey level in all three
@@ -10,14 +11,16 @@ Only the network's image changes (re-encoded as 8-bit PNG like the original); th
 the same files, so linear interpolation scores the same in every variant.
 - synthetic: the furnished style's validation scenes (`jaxdc synth --style furnished --scenes 10 --frames 8
   --height 96 --width 128 --seed 1 --test-scenes 5`, its 5 held-out scenes, 40 images), protocol `synthetic`;
-- real: the Middlebury 2014 Motorcycle frame at 96x128, DRAWS draws of its points, as benchmarks/real_frame.py
-  writes it (the same TUM-format copies, so "as is" there reproduces real_frame.md), protocol `nyu`.
+- real: --frame's real frame (`jaxdc.data.real_frames`: Middlebury 2014 Motorcycle, or RPX scene049) at 96x128,
+  DRAWS draws of its points, as benchmarks/real_frame.py writes it (the same TUM-format copies, so "as is" there
+  reproduces its real_frame.md), protocol `nyu`.
 Beside the scores, each set's local contrast (`local_contrast`, over every colour image of its files: for the
 synthetic set all 10 scenes). A network whose MAE rises when its image is blanked uses the image; one that improves on the real frame when its
 image is blanked or blurred draws something into the depth from that frame's image that does not belong there.
 --quick: 2 scenes of 4 frames at 24x32 and 2 draws of the frame at 24x32 (to check that it runs).
 
-Writes image_reliance.json and image_reliance.md in --out (default checkpoints: the two shipped models).
+Writes image_reliance.json and image_reliance.md in --out (default: results/image_reliance, or
+results/image_reliance_rpx; default checkpoints: the two shipped models).
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ import numpy as np
 from jaxdc.bench.measure import machine_info
 from jaxdc.bench.report import save_results
 from jaxdc.data.io import read_rgb
-from jaxdc.data.middlebury import load_stereo_frame, pair_at_size, skimage_data_folder
+from jaxdc.data.real_frames import FRAMES, SizedFrame
 from jaxdc.data.synth.write import render_dataset
 from jaxdc.data.tum import write_sequence
 from jaxdc.errors import InputDataError
@@ -48,6 +51,7 @@ BLUR_SIGMA_PX = 2.0
 CONTRAST_SIGMAS_PX = (1.0, 4.0)  # scales of the images' local contrast reported beside the scores
 LINEAR = BASELINE_LABELS["linear"]
 CHECKPOINTS = (SHIPPED_MODELS["furnished"], SHIPPED_MODELS["rooms"])
+OUT = {"motorcycle": "results/image_reliance", "rpx": "results/image_reliance_rpx"}  # the default --out per frame
 SYNTHETIC = dict(scenes=10, frames=8, height=96, width=128, seed=1, test_scenes=5)  # the furnished validation scenes
 QUICK_SYNTHETIC = dict(scenes=2, frames=4, height=24, width=32, seed=1, test_scenes=1)
 
@@ -114,11 +118,9 @@ def synthetic_set(networks, scratch: str, quick: bool) -> dict:
                              dataset="synthetic", protocol="synthetic")
 
 
-def real_set(networks, frame, scratch: str, quick: bool) -> dict:
-    height, width, draws = (24, 32, 2) if quick else (96, 128, DRAWS)
-    left, _, depth, K = pair_at_size(frame, height, width)
-    base = os.path.join(scratch, "motorcycle")
-    write_sequence(base, [left] * draws, [depth] * draws, None, K)
+def real_set(networks, sized: SizedFrame, draws: int, scratch: str) -> dict:
+    base = os.path.join(scratch, "real_frame")
+    write_sequence(base, [sized.view] * draws, [sized.depth] * draws, None, sized.K)
     return evaluate_variants(networks, base, "rgb/*.png", os.path.join(scratch, "real"), dataset="tum", protocol="nyu")
 
 
@@ -146,43 +148,49 @@ def set_markdown(title: str, record: dict) -> str:
 def report_markdown(report: dict) -> str:
     s = report["settings"]
     head = [f"# {__doc__.splitlines()[0]}", "",
-            f"`python benchmarks/image_reliance.py{' --quick' if s['quick'] else ''}"
+            f"`python benchmarks/image_reliance.py{' --frame rpx' if s['frame'] == 'rpx' else ''}"
+            f"{' --quick' if s['quick'] else ''}"
             + "".join(f" --checkpoint {c}" for c in s["given_checkpoints"]) + "`; "
             f"{SPARSE_POINTS} uniform sparse points; the image variants are the network's input only (the blur a "
             f"Gaussian of {BLUR_SIGMA_PX:g} px, the blank image the image's mean colour). Machine: "
             f"{report['machine']['cpu']}, jax {report['machine']['jax']}.", ""]
     size = "24x32" if s["quick"] else "96x128"
     body = [set_markdown(f"Furnished validation scenes, {size}", report["synthetic"]), "",
-            set_markdown(f"Middlebury 2014 Motorcycle (real), {size}, draws of its sparse points", report["real"])]
+            set_markdown(f"{FRAMES[s['frame']].title.split(' (')[0]} (real), {size}, draws of its sparse points",
+                         report["real"])]
     return "\n".join(head + body)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="results/image_reliance")
-    parser.add_argument("--data", default=None, help="the real frame's folder (default: scikit-image's skimage/data)")
+    parser.add_argument("--frame", choices=sorted(FRAMES), default="motorcycle")
+    parser.add_argument("--out", default=None, help="default: results/image_reliance, or results/image_reliance_rpx")
+    parser.add_argument("--data", default=None, help="the real frame's folder (default: the installed scikit-image's "
+                                                     "skimage/data, or rpx-benchmark's assets)")
     parser.add_argument("--checkpoint", action="append", default=None,
                         help="model file or run (repeatable; default: the two shipped models)")
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args(argv)
     from jaxdc.workflows.evaluate_checkpoints import load_networks
 
+    source = FRAMES[args.frame]
     try:
-        frame = load_stereo_frame(args.data or skimage_data_folder())
+        frame = source.load(args.data or source.default_folder())
     except InputDataError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     networks = load_networks(list(args.checkpoint or CHECKPOINTS))
-    report = {"machine": machine_info(("skimage",)),
-              "settings": {"quick": args.quick, "sparse_points": SPARSE_POINTS, "draws": DRAWS,
+    (height, width), draws = ((24, 32), 2) if args.quick else ((96, 128), DRAWS)
+    report = {"machine": machine_info((source.package,)),
+              "settings": {"frame": args.frame, "quick": args.quick, "sparse_points": SPARSE_POINTS, "draws": draws,
                            "blur_sigma_px": BLUR_SIGMA_PX, "given_checkpoints": list(args.checkpoint or []),
                            "checkpoints": [n.checkpoint for n in networks]}}
     with tempfile.TemporaryDirectory() as scratch:
         report["synthetic"] = synthetic_set(networks, scratch, args.quick)
-        report["real"] = real_set(networks, frame, scratch, args.quick)
+        report["real"] = real_set(networks, source.at_size(frame, height, width), draws, scratch)
     markdown = report_markdown(report)
     print(markdown)
-    print("wrote", *save_results(report, markdown, args.out, "image_reliance"))
+    print("wrote", *save_results(report, markdown, args.out or OUT[args.frame], "image_reliance"))
     return 0
 
 

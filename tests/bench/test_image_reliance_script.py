@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 from benchmark_scripts import load_benchmark_script
-from test_real_frame_script import write_frame
+from test_real_frame_script import write_frame, write_rpx_frame
 
 from jaxdc.pretrained import SHIPPED_MODELS
 
@@ -41,10 +41,12 @@ def test_local_contrast_measures_detail_below_the_blur_scale(script):
     assert script.local_contrast(smoothed, 1.0) < 0.1 * script.local_contrast(noisy, 1.0)  # blurred, it is gone
 
 
-def test_quick_run_changes_only_the_networks_image(script, tmp_path):
-    data = write_frame(tmp_path / "frame")
+@pytest.mark.parametrize("frame, writer, title", [("motorcycle", write_frame, "Middlebury 2014 Motorcycle (real)"),
+                                                  ("rpx", write_rpx_frame, "RPX scene049, frame 185 (real)")])
+def test_quick_run_changes_only_the_networks_image(script, tmp_path, frame, writer, title):
+    data = writer(tmp_path / "frame")
     out = tmp_path / "out"
-    assert script.main(["--quick", "--data", str(data), "--out", str(out),
+    assert script.main(["--frame", frame, "--quick", "--data", str(data), "--out", str(out),
                         "--checkpoint", SHIPPED_MODELS["furnished"]]) == 0
     report = json.loads((out / "image_reliance.json").read_text())
     for name in ("synthetic", "real"):
@@ -63,6 +65,7 @@ def test_quick_run_changes_only_the_networks_image(script, tmp_path):
         assert all(np.isfinite(m["rmse"]) for v in rows.values() for m in v.values())
     markdown = (out / "image_reliance.md").read_text()
     assert "| Ours (shipped furnished model) |" in markdown and "MAE, blank (mean colour)" in markdown
+    assert f"### {title}, 24x32" in markdown
 
 
 def test_a_missing_frame_is_an_error_and_writes_nothing(script, tmp_path, capsys):
