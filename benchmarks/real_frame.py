@@ -180,7 +180,9 @@ def statistics_markdown(sizes: list[dict]) -> str:
     kind = poses[0]["kind"]
     def values(p, key, scale, digits):
         name = f"{key}_{kind}_{'deg' if key == 'rotation' else 'm'}"
-        return "-" if not p["valid"] else f"{scale * p[name + '_median']:.{digits}f} / {scale * p[name + '_max']:.{digits}f}"
+        if not p["valid"]:
+            return "-"
+        return f"{scale * p[name + '_median']:.{digits}f} / {scale * p[name + '_max']:.{digits}f}"
     what = "error" if kind == "error" else "estimated"
     pose_rows = [("pose stage on the pair: pairs accepted", lambda p: f"{p['valid']} of {p['pairs']}"),
                  (f"rotation {what}, median / max [deg]", lambda p: values(p, "rotation", 1, 3)),

@@ -16,7 +16,8 @@
 # Then three more, chosen on both real frames as validation by the rule fixed in PROTOCOL_real_validation.md
 # before they were trained: ft_smoothness10, ft_smoothness03_overlay10 and ft_smoothness10_overlay10.
 #   bash results/image_reliance/finetune/run.sh [WORK]     (default WORK = runs/image_reliance)
-# Run time on 2 idle cores: about 10 min per fine-tune (6), a minute per evaluation, 5 min for image_reliance.py, 3 for real_frame.py.
+# Run time on 2 idle cores: about 10 min per fine-tune (9), a minute per evaluation, 5 min per image_reliance.py,
+# 2-3 per real_frame.py: about 2 h 10 min in all.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 repo="$(cd "$here/../../.." && pwd)"
@@ -57,6 +58,11 @@ three=(--checkpoint runs/ft_smoothness03 --checkpoint runs/ft_smoothness10 --che
        --checkpoint runs/ft_smoothness10_overlay10)
 python "$repo/benchmarks/real_frame.py" --out "$here/real_validation/motorcycle" "${three[@]}"
 python "$repo/benchmarks/real_frame.py" --frame rpx --out "$here/real_validation/rpx" "${three[@]}"
+# Once, on the furnished test scenes: the model the real-validation rule chose, beside the shipped model.
+[ -f evals/test/ft_real_validation/results.json ] || jaxdc eval --checkpoint runs/ft_smoothness10_overlay10 \
+    --checkpoint "$repo/jaxdc/pretrained/furnished.npz" --data data --split test --out evals/test/ft_real_validation
+mkdir -p "$here/evals/test_real_validation"
+cp evals/test/ft_real_validation/results.json evals/test/ft_real_validation/tables.md "$here/evals/test_real_validation/"
 # Once, on the furnished test scenes: the kept model beside its control.
 [ -f evals/test/ft/results.json ] || jaxdc eval --checkpoint runs/ft_smoothness03 --checkpoint runs/ft_control \
     --data data --split test --out evals/test/ft
