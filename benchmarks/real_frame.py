@@ -81,12 +81,12 @@ def estimated_pose(frame: SizedFrame, draw: int):
     return estimate_relative_pose(frame.view, frame.other, sparse, frame.K, PoseConfig())
 
 
-def frame_statistics(frame: SizedFrame) -> dict:
+def frame_statistics(frame: SizedFrame, first_estimate) -> dict:
     """The statistics that benchmarks/scene_stats.py reports for the synthetic styles, for one real frame:
     the edge band's share of the valid pixels, SIFT keypoints, depth percentiles, and the photometric contrast
     of the two views (mean |I_view - warp(I_other)| on 0-255) with the true depth and with the linear
     interpolation of SPARSE_POINTS uniform points of it, over pixels with ground truth. The warp takes the true
-    pose, or where that is unknown the pose stage's estimate from draw 0 (no contrast if it refuses the pair)."""
+    pose, or where that is unknown `first_estimate`, the pose stage's from draw 0 (no contrast if it refused)."""
     valid = frame.depth > 0
     rgb8 = np.clip(np.round(frame.view * 255), 0, 255).astype(np.uint8)
     keypoints = len(cv2.SIFT_create().detect(cv2.cvtColor(rgb8, cv2.COLOR_RGB2GRAY), None))
@@ -98,8 +98,7 @@ def frame_statistics(frame: SizedFrame) -> dict:
              "photometric_pose": "true" if frame.T is not None else "estimated"}
     T = frame.T
     if T is None:
-        estimate = estimated_pose(frame, 0)
-        T = estimate.T_ij if estimate.valid else None
+        T = first_estimate.T_ij if first_estimate.valid else None
     if T is None:
         return stats | {"photometric_true_depth": None, "photometric_linear_depth": None, "photometric_pixels": 0}
     sparse = sample_uniform(frame.depth, SPARSE_POINTS, np.random.default_rng(0))
@@ -110,11 +109,10 @@ def frame_statistics(frame: SizedFrame) -> dict:
                     "photometric_linear_depth": linear_sum / (3 * count), "photometric_pixels": count}
 
 
-def pose_check(frame: SizedFrame, draws: int) -> dict:
-    """The pose stage on the frame's two views from each of `draws` draws of the sparse points: how many pairs it
-    accepts and, of the accepted ones, the rotation (degrees) and translation (metres) errors against the true
+def pose_check(frame: SizedFrame, estimates: list) -> dict:
+    """The pose stage's `estimates` on the frame's two views, one per draw of the sparse points (`estimated_pose`):
+    how many pairs it accepts and, of the accepted ones, the rotation (degrees) and translation (metres) errors against the true
     pose, or where that is unknown the estimated rotation angle and translation length (medians and maxima)."""
-    estimates = [estimated_pose(frame, draw) for draw in range(draws)]
     accepted = [e.T_ij for e in estimates if e.valid]
     if frame.T is not None:
         kind = "error"
@@ -123,7 +121,7 @@ def pose_check(frame: SizedFrame, draws: int) -> dict:
         kind = "estimate"
         values = [(rotation_angle_deg(T[:3, :3]), float(np.linalg.norm(T[:3, 3]))) for T in accepted]
     rotation, translation = (np.array(v) for v in zip(*values)) if values else (np.array([np.nan]),) * 2
-    report = {"pairs": draws, "valid": len(accepted), "statuses": [e.qc.get("status") for e in estimates],
+    report = {"pairs": len(estimates), "valid": len(accepted), "statuses": [e.qc.get("status") for e in estimates],
               "kind": kind, "baseline_m": None if frame.T is None else float(-frame.T[0, 3])}
     for name, array in ((f"rotation_{kind}_deg", rotation), (f"translation_{kind}_m", translation)):
         report[name + "_median"], report[name + "_max"] = float(np.median(array)), float(np.max(array))
@@ -139,8 +137,9 @@ def evaluate_size(networks, frame: SizedFrame, draws: int, folder: str) -> dict:
     record = evaluate_networks(networks, folder, protocol=PROTOCOL, sparsity=(SPARSE_POINTS,), split="test",
                                dataset="tum", ablation=False)
     height, width = frame.depth.shape
-    return {"height": height, "width": width, "K": frame.K.tolist(), "statistics": frame_statistics(frame),
-            "poses": pose_check(frame, draws),
+    estimates = [estimated_pose(frame, draw) for draw in range(draws)]  # one per draw, shared by both reports
+    return {"height": height, "width": width, "K": frame.K.tolist(),
+            "statistics": frame_statistics(frame, estimates[0]), "poses": pose_check(frame, estimates),
             "results": [{"method": r["method"], "kind": r["kind"], "checkpoint": r["checkpoint"],
                          "num_images": r["num_images"], "metrics": r["metrics"]} for r in record["results"]]}
 
