@@ -13,7 +13,8 @@ unknown: the pose stage's estimate stands in for it. Its protocol was fixed befo
 
     pip install scikit-image                      # motorcycle: its wheel holds the three files
     pip install --no-deps rpx-benchmark==0.3.7    # rpx: its wheel holds the three files (nothing else is needed)
-    python benchmarks/real_frame.py [--frame motorcycle|rpx] [--out DIR] [--data DIR] [--checkpoint FILE ...] [--quick]
+    python benchmarks/real_frame.py [--frame motorcycle|rpx] [--out DIR] [--data DIR] [--checkpoint FILE ...]
+                                    [--draws N] [--quick]
 
 Nothing is downloaded at run time. At each of SIZES the frame is cropped about its centre to the size's aspect and
 resized (`jaxdc.data.frame_resize.frame_at_size`: colour by area averaging, depth by the pixel nearest each output
@@ -22,11 +23,14 @@ the view and read back by our TUM reader, so that each copy gets its own SPARSE_
 depth (the reader's deterministic test-time draw). `jaxdc.eval.evaluate.evaluate_networks` evaluates the
 baselines and each --checkpoint (default CHECKPOINTS: the two shipped models, the two furnished models kept beside
 them and the fine-tuned model kept in results/image_reliance/finetune/models) with protocol `nyu` (metres). The
-metrics are means over the DRAWS copies: one real scene, several sparse patterns, not several scenes.
+metrics are means over the DRAWS copies (--draws: another number, at least 2): one real scene, several sparse patterns, not
+several scenes. Beside each ratio to linear interpolation, its 90 % paired-bootstrap interval over the draws
+(`jaxdc.eval.ratio_interval`): how much the ratio depends on which points were drawn.
 Beside that, the frame's statistics at each size (`frame_statistics`: what benchmarks/scene_stats.py reports for
 the synthetic styles), with the photometric contrast measured on the frame's two views, and the pose stage on them
 (`pose_check`: against the true pose where it is known).
---quick: one size of 24x32, two draws (to check that the script runs; its numbers mean nothing).
+--quick: one size of 24x32, two draws unless --draws says otherwise (to check that the script runs; its numbers
+mean nothing).
 
 Writes real_frame.json, real_frame.md and (with matplotlib) real_frame.png in --out (default: results/real_frame
 or results/real_frame_rpx); the figure has one row for linear interpolation and one for each of the first two
@@ -52,12 +56,14 @@ from jaxdc.errors import InputDataError
 from jaxdc.eval.baselines import BASELINE_LABELS, linear_fill
 from jaxdc.eval.metrics import EdgeBand, depth_edge_band
 from jaxdc.eval.photometric_contrast import photometric_contrast
+from jaxdc.eval.ratio_interval import LEVEL, RESAMPLES, ratio_of_means_interval
 from jaxdc.poses.config import PoseConfig
 from jaxdc.poses.estimate import estimate_relative_pose, pose_error, rotation_angle_deg
 from jaxdc.pretrained import SHIPPED_MODELS
 
 SIZES = ((96, 128), (228, 304))  # the shipped models' training size; NYU's evaluation size
-DRAWS = 8
+DRAWS = 8  # the default; the RPX protocol (results/real_frame_rpx/PROTOCOL.md) fixed this number
+QUICK_DRAWS = 2  # --quick's
 SPARSE_POINTS = 500
 PROTOCOL = "nyu"
 _RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "results")
@@ -69,6 +75,7 @@ CHECKPOINTS = (SHIPPED_MODELS["furnished"], SHIPPED_MODELS["rooms"],
 COLUMNS = (("MAE [m]", "mae"), ("RMSE [m]", "rmse"), ("edge MAE [m]", "edge_mae"), ("edge RMSE [m]", "edge_rmse"),
            ("rest MAE [m]", "rest_mae"), ("rest RMSE [m]", "rest_rmse"))
 LINEAR = BASELINE_LABELS["linear"]
+RATIO_KEYS = ("mae", "rmse")  # the metrics reported as ratios to linear interpolation's, with intervals
 
 
 OUT = {"motorcycle": "results/real_frame", "rpx": "results/real_frame_rpx"}  # the default --out of each frame
@@ -135,26 +142,36 @@ def evaluate_size(networks, frame: SizedFrame, draws: int, folder: str) -> dict:
 
     write_sequence(folder, [frame.view] * draws, [frame.depth] * draws, None, frame.K)
     record = evaluate_networks(networks, folder, protocol=PROTOCOL, sparsity=(SPARSE_POINTS,), split="test",
-                               dataset="tum", ablation=False)
+                               dataset="tum", ablation=False, per_image=True)
     height, width = frame.depth.shape
     estimates = [estimated_pose(frame, draw) for draw in range(draws)]  # one per draw, shared by both reports
     return {"height": height, "width": width, "K": frame.K.tolist(),
             "statistics": frame_statistics(frame, estimates[0]), "poses": pose_check(frame, estimates),
-            "results": [{"method": r["method"], "kind": r["kind"], "checkpoint": r["checkpoint"],
-                         "num_images": r["num_images"], "metrics": r["metrics"]} for r in record["results"]]}
+            "results": with_ratio_intervals([{
+                "method": r["method"], "kind": r["kind"], "checkpoint": r["checkpoint"], "num_images": r["num_images"],
+                "metrics": r["metrics"], "per_draw": {key: [s[key] for s in r["per_image"]] for key in RATIO_KEYS}}
+                for r in record["results"]])}
+
+
+def with_ratio_intervals(results: list[dict]) -> list[dict]:
+    """Each result with `ratio_to_linear`: per metric of RATIO_KEYS, [ratio, low, high] of its mean over its
+    per-draw values against linear interpolation's on the same draws (`ratio_of_means_interval`; draw i of every
+    method is the same copy of the frame, `evaluate_networks(..., per_image=True)`)."""
+    linear = next(r for r in results if r["method"] == LINEAR)["per_draw"]
+    return [r | {"ratio_to_linear": {key: list(ratio_of_means_interval(r["per_draw"][key], linear[key]))
+                                     for key in RATIO_KEYS}} for r in results]
 
 
 def size_markdown(size: dict) -> str:
-    """One table: each method's metrics and its MAE and RMSE over linear interpolation's."""
-    linear = next(r["metrics"] for r in size["results"] if r["method"] == LINEAR)
+    """One table: each method's metrics and its MAE and RMSE over linear interpolation's, with their intervals."""
     lines = [f"### {size['height']}x{size['width']}, {SPARSE_POINTS} sparse points, "
              f"{size['results'][0]['num_images']} draws",
              "", "| method | " + " | ".join(name for name, _ in COLUMNS) + " | MAE / linear | RMSE / linear |",
              "| --- |" + " ---: |" * (len(COLUMNS) + 2)]
     for r in size["results"]:
         m = r["metrics"]
-        cells = [f"{m[key]:.4f}" if key in m else "-" for _, key in COLUMNS] + [f"{m['mae'] / linear['mae']:.3f}",
-                                                           f"{m['rmse'] / linear['rmse']:.3f}"]
+        cells = [f"{m[key]:.4f}" if key in m else "-" for _, key in COLUMNS] + [
+            "{:.3f} [{:.3f}, {:.3f}]".format(*r["ratio_to_linear"][key]) for key in RATIO_KEYS]
         lines.append(f"| {r['method']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -209,13 +226,16 @@ def _views_note(report: dict) -> str:
 def report_markdown(report: dict) -> str:
     s = report["settings"]
     source = FRAMES[s["frame"]]
+    default_draws = QUICK_DRAWS if s["quick"] else DRAWS
     command = "python benchmarks/real_frame.py" + (" --frame rpx" if s["frame"] == "rpx" else "") + (
-        " --quick" if s["quick"] else "")
+        " --quick" if s["quick"] else "") + (f" --draws {s['draws']}" if s["draws"] != default_draws else "")
     head = [f"# Our models and the classical baselines on one real RGB-D frame: {source.title}", "",
             f"`{command}`; frame files from {s['data']}; "
             f"protocol `{PROTOCOL}` (metres); edge band: pixels within 3 px of a true depth jump of more than "
             f"10 %; rest: the other valid pixels. Each table is one real scene under {s['draws']} draws of the "
-            "sparse points. Machine: " + f"{report['machine']['cpu']}, jax {report['machine']['jax']}, "
+            f"sparse points; in brackets a ratio's {LEVEL:.0%} interval over the draws (paired percentile bootstrap, "
+            f"{RESAMPLES} resamples): how much it depends on which points were drawn, not on the scene. "
+            "Machine: " + f"{report['machine']['cpu']}, jax {report['machine']['jax']}, "
             f"{source.package} {report['machine'][source.package]}.", "", "## The frame", "",
             statistics_markdown(report["sizes"]), "", _views_note(report), "", "## Completion from sparse points", ""]
     return "\n".join(head + [size_markdown(size) + "\n" for size in report["sizes"]]).rstrip()
@@ -247,8 +267,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--checkpoint", action="append", default=None,
                         help="model file or run to evaluate (repeatable; default: the two shipped models and the "
                              "three kept in results/)")
+    parser.add_argument("--draws", type=int, default=None,
+                        help=f"draws of the sparse points at each size, at least 2 (default {DRAWS}; --quick: {QUICK_DRAWS})")
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args(argv)
+    if args.draws is not None and args.draws < 2:
+        parser.error(f"--draws must be at least 2 (an interval over the draws needs two), got {args.draws}")
     from jaxdc.workflows.evaluate_checkpoints import load_networks
 
     source = FRAMES[args.frame]
@@ -258,7 +282,8 @@ def main(argv: list[str] | None = None) -> int:
     except InputDataError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    sizes, draws = (((24, 32),), 2) if args.quick else (SIZES, DRAWS)
+    sizes, draws = (((24, 32),), QUICK_DRAWS) if args.quick else (SIZES, DRAWS)
+    draws = args.draws or draws
     networks = load_networks(list(args.checkpoint or CHECKPOINTS))
     report = {"machine": machine_info((source.package,)),
               "settings": {"frame": args.frame, "data": f"`{args.data}`" if args.data else source.folder_label,

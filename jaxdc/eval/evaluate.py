@@ -187,7 +187,7 @@ def data_setting(config: Config, data: str, dataset: str | None = None, protocol
 def evaluate_networks(networks: list[Network], data: str, protocol: str | None = None,
                       sparsity: tuple[int, ...] | None = None, split: str | None = None,
                       dataset: str | None = None, variant: str | None = None,
-                      ablation: bool = True) -> dict[str, Any]:
+                      ablation: bool = True, per_image: bool = False) -> dict[str, Any]:
     """Evaluates networks and baselines on `data` at each sparsity; returns the results record.
 
     dataset: the kind of the data ("synthetic", "void", "nyu", "tum"), read with its reader whatever the networks
@@ -198,6 +198,10 @@ def evaluate_networks(networks: list[Network], data: str, protocol: str | None =
     points unless a sparsity is given. variant (VOID layout only): evaluate the lists of that sparse
     variant instead of a number of points. ablation: whether several networks also get the ablation
     tables (off where they are not variants of one recipe, e.g. the demo's trained and shipped models).
+    per_image: also keep each entry's metrics of every scored image, in the data's order (`per_image`: a list of
+    dicts), for statistics over the images (e.g. benchmarks/real_frame.py's intervals over draws of the sparse
+    points). An image without a valid ground-truth pixel is skipped by every method alike (it depends on the
+    ground truth only), so the lists of all methods stay paired image by image.
     The record (JSON-ready) holds the settings, one entry per
     (sparsity, method) with its metrics and image count, and the tables.
     """
@@ -243,6 +247,7 @@ def evaluate_networks(networks: list[Network], data: str, protocol: str | None =
                 "checkpoint": None if net is None else net.checkpoint,
                 "flags": None if net is None else net.flags(),
                 "metrics": acc.mean(),
+                **({"per_image": acc.per_image} if per_image else {}),
             })
     record = {
         "data": os.fspath(data), "dataset": kind, "split": split, "protocol": dataclasses.asdict(protocol_),

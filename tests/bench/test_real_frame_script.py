@@ -64,6 +64,12 @@ def test_quick_run_reports_every_method_against_linear_interpolation(script, tmp
     assert all(r["num_images"] == 2 and np.isfinite(r["metrics"]["rmse"]) for r in size["results"])
     # The plane is smooth, so interpolating 500 of its 768 pixels must be nearly exact: the data reached the metrics.
     assert methods[script.LINEAR]["metrics"]["rest_mae"] < 0.01
+    # Each ratio to linear interpolation comes with its interval over the two draws, from the draws' own metrics.
+    assert methods[script.LINEAR]["ratio_to_linear"] == {"mae": [1.0, 1.0, 1.0], "rmse": [1.0, 1.0, 1.0]}
+    for r in size["results"]:
+        ratio, low, high = r["ratio_to_linear"]["mae"]
+        assert low <= ratio <= high and len(r["per_draw"]["mae"]) == 2
+        assert ratio == pytest.approx(r["metrics"]["mae"] / methods[script.LINEAR]["metrics"]["mae"])
     stats = size["statistics"]
     assert 0.95 < stats["valid_fraction"] < 1 and 2.0 < stats["depth_percentiles_m"]["50"] < 4.0
     assert stats["photometric_pixels"] > 0 and stats["photometric_true_depth"] >= 0
@@ -72,7 +78,22 @@ def test_quick_run_reports_every_method_against_linear_interpolation(script, tmp
     assert poses["baseline_m"] == pytest.approx(middlebury.SKIMAGE_MOTORCYCLE.baseline_m)
     markdown = (out / "real_frame.md").read_text()
     assert "| Linear interpolation |" in markdown and "MAE / linear" in markdown and "SIFT keypoints" in markdown
+    assert "1.000 [1.000, 1.000]" in markdown and "90% interval over the draws" in markdown
     assert report["figure"] is None or (out / report["figure"]).is_file()
+
+
+def test_draws_reach_the_run_and_fewer_than_two_are_refused(script, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert script.main(["--quick", "--draws", "3", "--data", str(write_frame(tmp_path / "frame")), "--out", str(out),
+                        "--checkpoint", SHIPPED_MODELS["furnished"]]) == 0
+    report = json.loads((out / "real_frame.json").read_text())
+    assert report["settings"]["draws"] == 3
+    assert all(r["num_images"] == 3 and len(r["per_draw"]["rmse"]) == 3 for r in report["sizes"][0]["results"])
+    assert "--quick --draws 3" in (out / "real_frame.md").read_text()
+    with pytest.raises(SystemExit):
+        script.main(["--draws", "1", "--out", str(tmp_path / "other")])
+    assert "--draws must be at least 2" in capsys.readouterr().err
+    assert not (tmp_path / "other").exists()
 
 
 def test_a_missing_frame_is_an_error_and_writes_nothing(script, tmp_path, capsys):

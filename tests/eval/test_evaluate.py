@@ -129,3 +129,45 @@ def test_results_json_is_strict_json_with_null_for_non_finite_values():
     json.dumps(json_safe(record), allow_nan=False)  # strict JSON
     with pytest.raises(ValueError):  # control: the raw record is not
         json.dumps(record, allow_nan=False)
+
+
+class SparseAsDepth(Network):
+    """A Network whose forward pass returns the sparse map (at least 1 m) as D0 and as the final depth."""
+
+    def __init__(self):
+        super().__init__("Ours", Config(), model=None)
+
+    @property
+    def forward(self):
+        return lambda rgb, sparse, K: (np.maximum(sparse, 1.0),) * 2
+
+
+def test_per_image_metrics_are_kept_on_request_and_average_to_the_entry(tmp_path):
+    from jaxdc.config import apply_overrides
+    from jaxdc.data.synth import render_dataset
+    from jaxdc.eval.evaluate import evaluate_networks
+
+    root = render_dataset(tmp_path, scenes=2, frames=2, height=24, width=32, seed=0, test_scenes=1)
+    net = SparseAsDepth()
+    net.config = apply_overrides(Config(), ["eval.diagnostics=False"])
+    assert all("per_image" not in e for e in evaluate_networks([net], root, sparsity=(200,))["results"])
+    record = evaluate_networks([net], root, sparsity=(200,), per_image=True)
+    for entry in record["results"]:
+        assert len(entry["per_image"]) == entry["num_images"] == 2
+        for name, value in entry["metrics"].items():
+            np.testing.assert_allclose(np.mean([s[name] for s in entry["per_image"]]), value, rtol=1e-12)
+    # Image by image, in the order the evaluation batches hold them: linear interpolation scored here by hand.
+    from jaxdc.data.pipeline import make_eval_batches
+    from jaxdc.eval.baselines import linear_fill
+    from jaxdc.eval.evaluate import data_setting
+    from jaxdc.eval.metrics import EdgeBand, image_metrics
+
+    config, protocol = data_setting(net.config, root)
+    band = EdgeBand(net.config.eval.edge_threshold, net.config.eval.edge_band_px)
+    by_hand = [image_metrics(linear_fill(batch["sparse"][i, ..., 0]), batch["gt"][i], protocol, band)
+               for batch in make_eval_batches(config, root, "test", 200)
+               for i in range(int(np.sum(np.asarray(batch["index"]) >= 0)))]
+    linear = next(e for e in record["results"] if e["method"] == "Linear interpolation")["per_image"]
+    assert by_hand[0]["mae"] != pytest.approx(by_hand[1]["mae"])  # the order is visible: the frames differ
+    for kept, expected in zip(linear, by_hand, strict=True):
+        assert kept == pytest.approx(expected, rel=1e-12)

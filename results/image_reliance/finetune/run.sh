@@ -17,7 +17,7 @@
 # before they were trained: ft_smoothness10, ft_smoothness03_overlay10 and ft_smoothness10_overlay10.
 #   bash results/image_reliance/finetune/run.sh [WORK]     (default WORK = runs/image_reliance)
 # Run time on 2 idle cores: about 10 min per fine-tune (9), a minute per evaluation, 5 min per image_reliance.py,
-# 2-3 per real_frame.py: about 2 h 10 min in all.
+# 2-3 per real_frame.py (8 draws; 64 draws: 6-7 min), about 2 h 25 min in all.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 repo="$(cd "$here/../../.." && pwd)"
@@ -58,6 +58,10 @@ three=(--checkpoint runs/ft_smoothness03 --checkpoint runs/ft_smoothness10 --che
        --checkpoint runs/ft_smoothness10_overlay10)
 python "$repo/benchmarks/real_frame.py" --out "$here/real_validation/motorcycle" "${three[@]}"
 python "$repo/benchmarks/real_frame.py" --frame rpx --out "$here/real_validation/rpx" "${three[@]}"
+# Added after the rule's decision, which it does not change: the same four on 64 draws of the sparse points instead
+# of 8 (the first 8 are the rule's), for intervals that rest on more than 8 draws.
+python "$repo/benchmarks/real_frame.py" --draws 64 --out "$here/real_validation_draws64/motorcycle" "${three[@]}"
+python "$repo/benchmarks/real_frame.py" --frame rpx --draws 64 --out "$here/real_validation_draws64/rpx" "${three[@]}"
 # Once, on the furnished test scenes: the model the real-validation rule chose, beside the shipped model.
 [ -f evals/test/ft_real_validation/results.json ] || jaxdc eval --checkpoint runs/ft_smoothness10_overlay10 \
     --checkpoint "$repo/jaxdc/pretrained/furnished.npz" --data data --split test --out evals/test/ft_real_validation
