@@ -14,9 +14,9 @@ unknown: the pose stage's estimate stands in for it. Its protocol was fixed befo
     pip install scikit-image                      # motorcycle: its wheel holds the three files
     pip install --no-deps rpx-benchmark==0.3.7    # rpx: its wheel holds the three files (nothing else is needed)
     python benchmarks/real_frame.py [--frame motorcycle|rpx] [--out DIR] [--data DIR] [--checkpoint FILE ...]
-                                    [--draws N] [--quick]
+                                    [--draws N] [--sizes HxW,...] [--quick]
 
-Nothing is downloaded at run time. At each of SIZES the frame is cropped about its centre to the size's aspect and
+Nothing is downloaded at run time. At each of SIZES (--sizes: others, e.g. 480x640, a camera's full frame) the frame is cropped about its centre to the size's aspect and
 resized (`jaxdc.data.frame_resize.frame_at_size`: colour by area averaging, depth by the pixel nearest each output
 pixel's centre, K alike), written as one TUM-format sequence (`jaxdc.data.tum.write_sequence`) of DRAWS copies of
 the view and read back by our TUM reader, so that each copy gets its own SPARSE_POINTS uniform points of the true
@@ -29,8 +29,8 @@ several scenes. Beside each ratio to linear interpolation, its 90 % paired-boots
 Beside that, the frame's statistics at each size (`frame_statistics`: what benchmarks/scene_stats.py reports for
 the synthetic styles), with the photometric contrast measured on the frame's two views, and the pose stage on them
 (`pose_check`: against the true pose where it is known).
---quick: one size of 24x32, two draws unless --draws says otherwise (to check that the script runs; its numbers
-mean nothing).
+--quick: one size of 24x32, two draws, unless --sizes or --draws say otherwise (to check that the script runs; its
+numbers mean nothing).
 
 Writes real_frame.json, real_frame.md and (with matplotlib) real_frame.png in --out (default: results/real_frame
 or results/real_frame_rpx); the figure has one row for linear interpolation and one for each of the first two
@@ -64,6 +64,7 @@ from jaxdc.pretrained import SHIPPED_MODELS
 SIZES = ((96, 128), (228, 304))  # the shipped models' training size; NYU's evaluation size
 DRAWS = 8  # the default; the RPX protocol (results/real_frame_rpx/PROTOCOL.md) fixed this number
 QUICK_DRAWS = 2  # --quick's
+QUICK_SIZES = ((24, 32),)
 SPARSE_POINTS = 500
 PROTOCOL = "nyu"
 _RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "results")
@@ -79,6 +80,17 @@ RATIO_KEYS = ("mae", "rmse")  # the metrics reported as ratios to linear interpo
 
 
 OUT = {"motorcycle": "results/real_frame", "rpx": "results/real_frame_rpx"}  # the default --out of each frame
+
+
+def parse_sizes(text: str) -> tuple[tuple[int, int], ...]:
+    """--sizes: "96x128,480x640" -> ((96, 128), (480, 640)); each side at least 16 pixels."""
+    try:
+        sizes = tuple(tuple(int(side) for side in size.lower().split("x")) for size in text.split(","))
+    except ValueError:
+        sizes = ()
+    if not sizes or any(len(size) != 2 or min(size) < 16 for size in sizes):
+        raise argparse.ArgumentTypeError(f"expected sizes as HxW[,HxW...] with sides of at least 16, got {text!r}")
+    return sizes
 
 
 def estimated_pose(frame: SizedFrame, draw: int):
@@ -226,9 +238,11 @@ def _views_note(report: dict) -> str:
 def report_markdown(report: dict) -> str:
     s = report["settings"]
     source = FRAMES[s["frame"]]
-    default_draws = QUICK_DRAWS if s["quick"] else DRAWS
+    default_draws, default_sizes = (QUICK_DRAWS, QUICK_SIZES) if s["quick"] else (DRAWS, SIZES)
+    sizes = tuple((z["height"], z["width"]) for z in report["sizes"])
     command = "python benchmarks/real_frame.py" + (" --frame rpx" if s["frame"] == "rpx" else "") + (
-        " --quick" if s["quick"] else "") + (f" --draws {s['draws']}" if s["draws"] != default_draws else "")
+        " --quick" if s["quick"] else "") + (f" --draws {s['draws']}" if s["draws"] != default_draws else "") + (
+        " --sizes " + ",".join(f"{h}x{w}" for h, w in sizes) if sizes != default_sizes else "")
     head = [f"# Our models and the classical baselines on one real RGB-D frame: {source.title}", "",
             f"`{command}`; frame files from {s['data']}; "
             f"protocol `{PROTOCOL}` (metres); edge band: pixels within 3 px of a true depth jump of more than "
@@ -269,6 +283,9 @@ def main(argv: list[str] | None = None) -> int:
                              "three kept in results/)")
     parser.add_argument("--draws", type=int, default=None,
                         help=f"draws of the sparse points at each size, at least 2 (default {DRAWS}; --quick: {QUICK_DRAWS})")
+    parser.add_argument("--sizes", type=parse_sizes, default=None,
+                        help="comma-separated HxW sizes to evaluate at (default " +
+                             ",".join(f"{h}x{w}" for h, w in SIZES) + "; --quick: 24x32)")
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args(argv)
     if args.draws is not None and args.draws < 2:
@@ -282,8 +299,8 @@ def main(argv: list[str] | None = None) -> int:
     except InputDataError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    sizes, draws = (((24, 32),), QUICK_DRAWS) if args.quick else (SIZES, DRAWS)
-    draws = args.draws or draws
+    sizes, draws = (QUICK_SIZES, QUICK_DRAWS) if args.quick else (SIZES, DRAWS)
+    sizes, draws = args.sizes or sizes, args.draws or draws
     networks = load_networks(list(args.checkpoint or CHECKPOINTS))
     report = {"machine": machine_info((source.package,)),
               "settings": {"frame": args.frame, "data": f"`{args.data}`" if args.data else source.folder_label,

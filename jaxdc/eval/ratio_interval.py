@@ -19,7 +19,7 @@ def ratio_of_means_interval(values, reference, level: float = LEVEL, resamples: 
 
     Args:
       values, reference: (n,) a metric of the method and of the reference on the same n draws (draw i of one is
-        paired with draw i of the other), finite and > 0.
+        paired with draw i of the other), finite, values >= 0 and reference > 0.
       level: coverage of the interval (0.9: the 5th and 95th percentiles of the resampled ratios).
       resamples: bootstrap resamples; seed: their generator's seed (the interval is deterministic).
     Returns:
@@ -31,8 +31,9 @@ def ratio_of_means_interval(values, reference, level: float = LEVEL, resamples: 
                          f"{reference.shape}")
     if not (np.all(np.isfinite(values)) and np.all(np.isfinite(reference))):
         raise ValueError("per-draw metrics must be finite")
-    if not (np.all(values > 0) and np.all(reference > 0)):
-        raise ValueError("per-draw metrics must be > 0")
+    if not (np.all(values >= 0) and np.all(reference > 0)):
+        raise ValueError("per-draw metrics must be >= 0, and the reference's > 0 (a ratio to an exact draw has no "
+                         "value)")
     if not 0 < level < 1:
         raise ValueError(f"level must be in (0, 1), got {level}")
     ratio = float(values.mean() / reference.mean())

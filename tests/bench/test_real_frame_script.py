@@ -82,18 +82,25 @@ def test_quick_run_reports_every_method_against_linear_interpolation(script, tmp
     assert report["figure"] is None or (out / report["figure"]).is_file()
 
 
-def test_draws_reach_the_run_and_fewer_than_two_are_refused(script, tmp_path, capsys):
+def test_draws_and_sizes_reach_the_run(script, tmp_path):
     out = tmp_path / "out"
-    assert script.main(["--quick", "--draws", "3", "--data", str(write_frame(tmp_path / "frame")), "--out", str(out),
-                        "--checkpoint", SHIPPED_MODELS["furnished"]]) == 0
+    assert script.main(["--quick", "--draws", "3", "--sizes", "30x40", "--data", str(write_frame(tmp_path / "frame")),
+                        "--out", str(out), "--checkpoint", SHIPPED_MODELS["furnished"]]) == 0
     report = json.loads((out / "real_frame.json").read_text())
-    assert report["settings"]["draws"] == 3
-    assert all(r["num_images"] == 3 and len(r["per_draw"]["rmse"]) == 3 for r in report["sizes"][0]["results"])
-    assert "--quick --draws 3" in (out / "real_frame.md").read_text()
+    (size,) = report["sizes"]
+    assert report["settings"]["draws"] == 3 and (size["height"], size["width"]) == (30, 40)
+    assert all(r["num_images"] == 3 and len(r["per_draw"]["rmse"]) == 3 for r in size["results"])
+    assert "--quick --draws 3 --sizes 30x40" in (out / "real_frame.md").read_text()
+
+
+@pytest.mark.parametrize("argument, message", [(["--draws", "1"], "--draws must be at least 2"),
+                                               (["--sizes", "96x128,12x16"], "sides of at least 16"),
+                                               (["--sizes", "96by128"], "expected sizes as HxW")])
+def test_too_few_draws_or_a_malformed_size_is_refused(script, tmp_path, capsys, argument, message):
     with pytest.raises(SystemExit):
-        script.main(["--draws", "1", "--out", str(tmp_path / "other")])
-    assert "--draws must be at least 2" in capsys.readouterr().err
-    assert not (tmp_path / "other").exists()
+        script.main(argument + ["--out", str(tmp_path / "out")])
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
 
 
 def test_a_missing_frame_is_an_error_and_writes_nothing(script, tmp_path, capsys):

@@ -18,6 +18,7 @@ def test_a_constant_ratio_gives_a_point_interval():
     reference = np.array([0.10, 0.14, 0.12, 0.20])
     np.testing.assert_allclose(ratio_of_means_interval(1.25 * reference, reference), (1.25,) * 3, rtol=1e-12)
     np.testing.assert_allclose(ratio_of_means_interval([0.3], [0.2]), (1.5,) * 3, rtol=1e-12)
+    assert ratio_of_means_interval([0.0, 0.0], [0.1, 0.2]) == (0.0, 0.0, 0.0)  # a method exact on every draw
 
 
 def test_the_ratio_is_of_means_and_lies_inside_its_interval():
@@ -68,7 +69,8 @@ def test_more_draws_narrow_the_interval_about_as_one_over_the_square_root():
 @pytest.mark.parametrize("values, reference, message", [
     ([1.0, 2.0], [1.0], "equal-length"),
     ([], [], "equal-length"),
-    ([1.0, 0.0], [1.0, 1.0], "> 0"),
+    ([1.0, -0.1], [1.0, 1.0], ">= 0"),
+    ([1.0, 1.0], [1.0, 0.0], "reference's > 0"),
     ([1.0, np.nan], [1.0, 1.0], "finite"),
 ])
 def test_bad_input_is_a_clear_error(values, reference, message):
