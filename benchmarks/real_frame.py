@@ -16,16 +16,17 @@ unknown: the pose stage's estimate stands in for it. Its protocol was fixed befo
     python benchmarks/real_frame.py [--frame motorcycle|rpx] [--out DIR] [--data DIR] [--checkpoint FILE ...]
                                     [--draws N] [--sizes HxW,...] [--quick]
 
-Nothing is downloaded at run time. At each of SIZES (--sizes: others, e.g. 480x640, a camera's full frame) the frame is cropped about its centre to the size's aspect and
-resized (`jaxdc.data.frame_resize.frame_at_size`: colour by area averaging, depth by the pixel nearest each output
-pixel's centre, K alike), written as one TUM-format sequence (`jaxdc.data.tum.write_sequence`) of DRAWS copies of
-the view and read back by our TUM reader, so that each copy gets its own SPARSE_POINTS uniform points of the true
-depth (the reader's deterministic test-time draw). `jaxdc.eval.evaluate.evaluate_networks` evaluates the
-baselines and each --checkpoint (default CHECKPOINTS: the two shipped models, the two furnished models kept beside
-them and the fine-tuned model kept in results/image_reliance/finetune/models) with protocol `nyu` (metres). The
-metrics are means over the DRAWS copies (--draws: another number, at least 2): one real scene, several sparse patterns, not
-several scenes. Beside each ratio to linear interpolation, its 90 % paired-bootstrap interval over the draws
-(`jaxdc.eval.ratio_interval`): how much the ratio depends on which points were drawn.
+Nothing is downloaded at run time. At each of SIZES (--sizes: others, e.g. 480x640, a camera's full frame) the frame
+is cropped about its centre to the size's aspect and resized (`jaxdc.data.frame_resize.frame_at_size`: colour by
+area averaging, depth by the pixel nearest each output pixel's centre, K alike), written as one TUM-format sequence
+(`jaxdc.data.tum.write_sequence`) of DRAWS copies of the view and read back by our TUM reader, so that each copy
+gets its own SPARSE_POINTS uniform points of the true depth (the reader's deterministic test-time draw).
+`jaxdc.eval.evaluate.evaluate_networks` evaluates the baselines and each --checkpoint (default CHECKPOINTS: the two
+shipped models, the two furnished models kept beside them and the fine-tuned model kept in
+results/image_reliance/finetune/models) with protocol `nyu` (metres). The metrics are means over the DRAWS copies
+(--draws: another number, at least 2): one real scene, several sparse patterns, not several scenes. Beside each
+ratio to linear interpolation, its 90 % paired-bootstrap interval over the draws (`jaxdc.eval.ratio_interval`): how
+much the ratio depends on which points were drawn.
 Beside that, the frame's statistics at each size (`frame_statistics`: what benchmarks/scene_stats.py reports for
 the synthetic styles), with the photometric contrast measured on the frame's two views, and the pose stage on them
 (`pose_check`: against the true pose where it is known).
@@ -80,6 +81,11 @@ RATIO_KEYS = ("mae", "rmse")  # the metrics reported as ratios to linear interpo
 
 
 OUT = {"motorcycle": "results/real_frame", "rpx": "results/real_frame_rpx"}  # the default --out of each frame
+
+
+def sizes_text(sizes) -> str:
+    """((96, 128), (480, 640)) -> "96x128,480x640", as --sizes takes them."""
+    return ",".join(f"{h}x{w}" for h, w in sizes)
 
 
 def parse_sizes(text: str) -> tuple[tuple[int, int], ...]:
@@ -242,7 +248,7 @@ def report_markdown(report: dict) -> str:
     sizes = tuple((z["height"], z["width"]) for z in report["sizes"])
     command = "python benchmarks/real_frame.py" + (" --frame rpx" if s["frame"] == "rpx" else "") + (
         " --quick" if s["quick"] else "") + (f" --draws {s['draws']}" if s["draws"] != default_draws else "") + (
-        " --sizes " + ",".join(f"{h}x{w}" for h, w in sizes) if sizes != default_sizes else "")
+        f" --sizes {sizes_text(sizes)}" if sizes != default_sizes else "")
     head = [f"# Our models and the classical baselines on one real RGB-D frame: {source.title}", "",
             f"`{command}`; frame files from {s['data']}; "
             f"protocol `{PROTOCOL}` (metres); edge band: pixels within 3 px of a true depth jump of more than "
@@ -281,11 +287,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--checkpoint", action="append", default=None,
                         help="model file or run to evaluate (repeatable; default: the two shipped models and the "
                              "three kept in results/)")
-    parser.add_argument("--draws", type=int, default=None,
-                        help=f"draws of the sparse points at each size, at least 2 (default {DRAWS}; --quick: {QUICK_DRAWS})")
-    parser.add_argument("--sizes", type=parse_sizes, default=None,
-                        help="comma-separated HxW sizes to evaluate at (default " +
-                             ",".join(f"{h}x{w}" for h, w in SIZES) + "; --quick: 24x32)")
+    parser.add_argument("--draws", type=int, default=None, help=f"draws of the sparse points at each size, at least "
+                                                                  f"2 (default {DRAWS}; --quick: {QUICK_DRAWS})")
+    parser.add_argument("--sizes", type=parse_sizes, default=None, help=f"HxW sizes to evaluate at (default "
+                                                                        f"{sizes_text(SIZES)}; --quick: "
+                                                                        f"{sizes_text(QUICK_SIZES)})")
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args(argv)
     if args.draws is not None and args.draws < 2:
